@@ -55,6 +55,8 @@ class BridgeOptions:
     silent_exit_s: float = 0.0           # 0: never end because the autopilot is silent
     prestart_speedup: float = 1.0        # px4-hil: pace of the free-running start-up phase (x real time)
     pipeline: bool = False               # ardupilot-json: answer with the previous frame's step (1 step latency)
+    gate: tuple[str, int] | None = None  # the ground station's clock-gate socket (aircraft/gate.py); None: no gate
+    stale: tuple[str, ...] = ()          # UNIX sockets the autopilot leaves when killed: removed at exit once dead
 
 
 class PhysicsCore:
@@ -205,6 +207,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "previous frame's PWM: one physics step of actuator latency); off: strict lockstep")
     p.add_argument("--prestart-speedup", type=float, default=1.0, metavar="X",
                    help="px4-hil: pace of the start-up phase before PX4's first HIL_ACTUATOR_CONTROLS")
+    p.add_argument("--stale", metavar="PATH", action="append", default=[],
+                   help="a UNIX socket the autopilot leaves behind when killed (PX4's /tmp/px4-sock-N): "
+                        "removed at exit once nobody serves it (repeatable)")
+    p.add_argument("--gate", metavar="HOST:PORT", default=None,
+                   help="hold simulation time at limits set by the ground station whose gate socket this is "
+                        "(starts held at time 0; see aircraft/gate.py)")
 
 
 def options_from_args(a: argparse.Namespace) -> BridgeOptions:
@@ -213,7 +221,13 @@ def options_from_args(a: argparse.Namespace) -> BridgeOptions:
         raise ValueError(f"--instance {a.instance} out of range 0..500")
     if a.rate is not None and not 10.0 <= a.rate <= 5000.0:
         raise ValueError(f"--rate {a.rate:g} out of range 10..5000 Hz")
-    return BridgeOptions(link=a.link, instance=a.instance, home=home, wind=wind, rate_hz=a.rate,
+    gate = None
+    if a.gate:
+        from aircraft.gate import parse_address
+        gate = parse_address(a.gate)
+        if a.pipeline:
+            raise ValueError("--gate and --pipeline do not go together (a pipelined step runs ahead)")
+    return BridgeOptions(gate=gate, stale=tuple(a.stale), link=a.link, instance=a.instance, home=home, wind=wind, rate_hz=a.rate,
                          port=a.port, seed=a.seed, no_time_sync=a.no_time_sync,
                          silent_report_s=a.silent_report, silent_exit_s=a.silent_exit,
                          prestart_speedup=a.prestart_speedup, pipeline=a.pipeline)
@@ -239,8 +253,36 @@ def serve(opts: BridgeOptions, stopper: Stopper | None = None, ready=None) -> in
         server.serve(stopper)
     finally:
         server.close()
+        for path in opts.stale:
+            remove_when_stale(path)
         print(f"cpsdiff-physics: exit {server.core.summary()}", file=sys.stderr, flush=True)
     return stopper.code
+
+
+def remove_when_stale(path: str, wait_s: float = 2.0) -> bool:
+    """Unlink a UNIX socket once nobody accepts on it (waits up to wait_s for its server to die)."""
+    import socket
+    deadline = time.monotonic() + wait_s
+    while os.path.lexists(path):
+        s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        s.settimeout(0.2)
+        try:
+            s.connect(path)
+            alive = True
+        except OSError:
+            alive = False
+        finally:
+            s.close()
+        if not alive:
+            try:
+                os.unlink(path)
+                return True
+            except OSError:
+                return False
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.1)
+    return False
 
 
 def run(a: argparse.Namespace) -> int:

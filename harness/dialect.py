@@ -6,7 +6,12 @@ PX4 takes DO_SET_MODE with main and sub mode as separate params and starts with 
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from harness.model import Command, MissionItem
 
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 MAV_AUTOPILOT_PX4 = 12
@@ -22,6 +27,31 @@ class Dialect:
     arm_mode: str | None                 # mode to be in before arming (None: stay in whatever mode)
     mission_modes: tuple[str, ...]       # modes that mean "flying the mission"
     modes: dict[str, tuple[int, int]] = field(default_factory=dict)   # name -> (DO_SET_MODE p2, p3)
+    storage: str = "float32"             # how items are held: "float32" (PX4) or "ardupilot" (cm, whole s)
+    prearm_health_only: bool = False     # PX4 sets SYS_STATUS' pre-arm health bit without its present bit
+
+    def held(self, item: MissionItem) -> MissionItem:
+        """The item as this family stores (and flies) it: what a read-back returns and what is flown.
+
+        Checked against the real builds (../shared/autopilots): ArduCopter keeps the altitude as
+        integer centimetres, truncated from float32(z) * 100 in float32 (read back as cm * 0.01f), and the hold / loiter time
+        (param1 of WAYPOINT, LOITER_TIME) as whole seconds in a uint16, truncated; PX4 keeps float32.
+        Only the fields that change the flight are modelled (command, position, altitude, hold).
+        """
+        lat = round(item.lat_deg * 1e7) / 1e7
+        lon = round(item.lon_deg * 1e7) / 1e7
+        alt32 = np.float32(item.alt_m)
+        p1 = item.param1
+        if self.storage == "ardupilot":
+            cm = np.float32(alt32 * np.float32(100.0))
+            # read back as cm * 0.01f (float32), as ArduCopter reports it
+            alt = float(np.float32(np.float32(math.trunc(float(cm))) * np.float32(0.01))) if math.isfinite(cm) else item.alt_m
+            if item.command in (Command.WAYPOINT, Command.LOITER_TIME) and math.isfinite(p1):
+                p1 = float(min(65535, max(0, math.trunc(p1))))
+        else:
+            alt = float(alt32)
+            p1 = float(np.float32(p1))
+        return replace(item, lat_deg=lat, lon_deg=lon, alt_m=alt, param1=p1)
 
     def mode_name(self, custom_mode: int) -> str:
         """Name of a HEARTBEAT custom_mode in this family ('?N' if unknown)."""
@@ -56,6 +86,7 @@ ARDUPILOT = Dialect(
     modes={"STABILIZE": (0, 0), "ACRO": (1, 0), "ALT_HOLD": (2, 0), "AUTO": (3, 0), "GUIDED": (4, 0),
            "LOITER": (5, 0), "RTL": (6, 0), "CIRCLE": (7, 0), "LAND": (9, 0), "POSHOLD": (16, 0),
            "BRAKE": (17, 0), "SMART_RTL": (21, 0)},
+    storage="ardupilot",
 )
 PX4 = Dialect(
     name="px4", autopilot=MAV_AUTOPILOT_PX4, home_is_item0=False, arm_mode=None,
@@ -63,6 +94,7 @@ PX4 = Dialect(
     modes={"MANUAL": (1, 0), "ALTCTL": (2, 0), "POSCTL": (3, 0), "ACRO": (5, 0), "OFFBOARD": (6, 0),
            "STABILIZED": (7, 0), "AUTO.READY": (4, 1), "AUTO.TAKEOFF": (4, 2), "AUTO.LOITER": (4, 3),
            "AUTO.MISSION": (4, 4), "AUTO.RTL": (4, 5), "AUTO.LAND": (4, 6)},
+    storage="float32", prearm_health_only=True,
 )
 
 

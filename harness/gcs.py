@@ -15,10 +15,12 @@ from typing import Callable, Sequence
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from aircraft.geo import Home, ned_from_geodetic
+from harness.clock import WallClock
 from harness.dialect import Dialect, dialect_for
 from harness.energy import EnergyIntegrator, EnergyModel
 from harness.link import Link
 from harness.model import Command, MissionItem, Status
+from harness.px4_events import EVENT_MSG_ID, EventCatalog, decode as decode_event, payload_of
 from harness.telemetry import TraceBuilder
 
 FRAME_GLOBAL = 0
@@ -29,6 +31,13 @@ REQUEST_TIMEOUT_S = 1.5        # MAVLink mission protocol: default response time
 UPLOAD_RETRIES = 5
 COMMAND_TIMEOUT_S = 1.0
 COMMAND_RETRIES = 4
+READY_BUDGET_S = 120.0         # pre-arm checks, GPS and home: a real EKF converges in tens of seconds
+ARM_BUDGET_S = 60.0            # arming refused while the estimator settles ("Need Position Estimate"): retry
+START_BUDGET_S = 30.0          # PX4 refuses MISSION_START until it has checked the new mission: retry
+RETRY_EVERY_S = 1.0            # between two attempts of a refused arm / mission start (protocol clock)
+WAIT_STEP_S = 0.25             # gate step while only waiting (readiness, between retries): fewer holds
+SEND_SETTLE_S = 0.005          # wall time between a send and the next gate step (see pump)
+SETTLE_STEP_S = 1.0            # gate step while waiting for the family's start time (nothing to decide)
 SERVO_INTERVAL_US = 20_000     # ask for SERVO_OUTPUT_RAW at 50 Hz (PX4 sends 1 Hz until asked)
 POSITION_INTERVAL_US = 100_000
 
@@ -47,6 +56,8 @@ class VehicleView:
     """What the ground station currently knows about the vehicle, from its telemetry."""
 
     autopilot: int | None = None
+    sysid: int | None = None      # the autopilot's MAVLink system id (PX4 -i N is N + 1): every message goes to it
+    compid: int = 1
     armed: bool = False
     custom_mode: int = 0
     mode: str = ""
@@ -65,21 +76,26 @@ class VehicleView:
     sim_s: float = 0.0            # the vehicle's clock (from SERVO_OUTPUT_RAW / ATTITUDE timestamps)
     last_rx_wall: float = 0.0
     sim_advanced_wall: float = 0.0
-    texts: list[str] = field(default_factory=list)
+    texts: list[str] = field(default_factory=list)   # STATUSTEXT and decoded PX4 events, oldest first
 
 
-def mission_messages(items: Sequence[MissionItem], home: Home, dialect: Dialect) -> list:
-    """MISSION_ITEM_INT messages for an upload, in the family's numbering (ArduPilot: home at seq 0)."""
+def mission_messages(items: Sequence[MissionItem], home: Home, dialect: Dialect,
+                     target: tuple[int, int] = (0, 0)) -> list:
+    """MISSION_ITEM_INT messages for an upload, in the family's numbering (ArduPilot: home at seq 0).
+
+    `target` is (system, component) of the vehicle: PX4 ignores items not addressed to its own system.
+    """
     out = []
+    ts, tc = target
     if dialect.home_is_item0:
         out.append(mavlink.MAVLink_mission_item_int_message(
-            0, 0, 0, FRAME_GLOBAL, int(Command.WAYPOINT), 0, 1, 0, 0, 0, 0,
+            ts, tc, 0, FRAME_GLOBAL, int(Command.WAYPOINT), 0, 1, 0, 0, 0, 0,
             int(round(home.lat_deg * 1e7)), int(round(home.lon_deg * 1e7)), float(home.alt_m), 0))
     for i, it in enumerate(items):
         seq = dialect.seq_of_index(i)
         frame = FRAME_MISSION if it.command == Command.DO_CHANGE_SPEED else FRAME_GLOBAL_RELATIVE_ALT_INT
         out.append(mavlink.MAVLink_mission_item_int_message(
-            0, 0, seq, frame, int(it.command), 1 if seq == 0 else 0, 1,
+            ts, tc, seq, frame, int(it.command), 1 if seq == 0 else 0, 1,
             it.param1, it.param2, it.param3, it.param4,
             int(round(it.lat_deg * 1e7)), int(round(it.lon_deg * 1e7)), float(it.alt_m), 0))
     return out
@@ -97,8 +113,11 @@ class GroundStation:
 
     def __init__(self, link: Link, energy: EnergyModel | None = None,
                  check: Callable[["GroundStation"], None] | None = None,
-                 wall: Callable[[], float] = time.monotonic):
+                 wall: Callable[[], float] = time.monotonic, clock=None,
+                 events: EventCatalog | None = None):
         self.link = link
+        self.clock = clock or WallClock(wall)   # the protocol timers' clock (harness/clock.py)
+        self.events = events                    # PX4's event metadata, to read its refusals
         self.view = VehicleView()
         self.dialect: Dialect | None = None
         self.energy = EnergyIntegrator(energy or EnergyModel())
@@ -108,18 +127,50 @@ class GroundStation:
         self.check = check            # the watchdog, called after every batch of messages
         self.wall = wall
         self.recording = False
+        self.arming = False                   # start_mission began: the flight window opens at the armed HEARTBEAT
         self.flight_started = False
+        self.start_sim_s: float | None = None  # the vehicle clock at the armed HEARTBEAT that opened the flight
         self.end_sim_s: float | None = None   # the vehicle clock at the disarm that ended the flight
         self._servo_wrap = 0
         self._servo_last = -1
+        self._sent_at_step = 0
         self._acks: list = []
         self._mission_msgs: list = []
         self.listeners: list[Callable[[object], None]] = []
 
     # ------------------------------------------------------------------ receiving
-    def pump(self, timeout_s: float = 0.05) -> list:
-        """Read what arrived, update the view (and energy, trace), run the watchdog."""
-        msgs = self.link.recv(timeout_s)
+    def now(self) -> float:
+        """The protocol timers' clock: simulation time of the last hold through a gate, else wall time."""
+        return self.clock.now()
+
+    def pump(self, timeout_s: float = 0.05, step_s: float | None = None) -> list:
+        """Read what arrived, update the view (and energy, trace), run the watchdog.
+
+        Through a closed clock gate one pump is one set-up step: the vehicle runs one step of
+        simulation time (`step_s`, default the clock's), then everything it sent up to the hold is read.
+        """
+        if self.clock.gated:
+            # Never act before the hold: a step that is late (a loaded machine, an autopilot still
+            # booting) is waited for, reading and watching meanwhile, so what is sent next reaches
+            # the autopilot at the same simulation time in every run.
+            if self.link.sent != self._sent_at_step:
+                # Let a multi-threaded autopilot (PX4's MAVLink receiver) take in what was just sent
+                # while its clock still stands, so that it acts on it at the first frame after the hold.
+                time.sleep(SEND_SETTLE_S)
+                self._sent_at_step = self.link.sent
+            while not self.clock.advance(step_s) and self.clock.gated:
+                self._process(self.link.recv(0.0))
+            msgs = self.link.recv(0.002)
+            while True:
+                more = self.link.recv(0.0)
+                if not more:
+                    break
+                msgs.extend(more)
+        else:
+            msgs = self.link.recv(timeout_s)
+        return self._process(msgs)
+
+    def _process(self, msgs: list) -> list:
         now = self.wall()
         v = self.view
         if msgs:
@@ -157,11 +208,20 @@ class GroundStation:
         elif t == "HEARTBEAT":
             if m.get_srcComponent() != 1 or m.type in (6, 18):      # GCS / onboard computer heartbeats
                 return
+            if v.sysid is None:
+                v.sysid, v.compid = m.get_srcSystem(), m.get_srcComponent()
+            elif m.get_srcSystem() != v.sysid:
+                return
             if v.autopilot is None:
                 v.autopilot = m.autopilot
                 self.dialect = dialect_for(m.autopilot)
             armed = bool(m.base_mode & 128)
-            if self.recording and self.flight_started and v.armed and not armed:
+            if armed:
+                # The flight opens at the armed HEARTBEAT (or the accepted arm command before it):
+                # what the motors did while the autopilot was still refusing (a real PX4 outputs PWM
+                # 900 for tens of seconds) is not flight.
+                self._open_window()
+            if self.recording and v.armed and not armed:
                 # The flight ends at the disarm HEARTBEAT: samples after it, in this batch or later,
                 # are not part of it (otherwise the window's end would depend on batch timing).
                 self.recording = False
@@ -184,7 +244,7 @@ class GroundStation:
         elif t == "HOME_POSITION":
             v.home = Home(m.latitude / 1e7, m.longitude / 1e7, m.altitude / 1e3)
         elif t == "SYS_STATUS":
-            if m.onboard_control_sensors_present & PREARM_CHECK:
+            if m.onboard_control_sensors_present & PREARM_CHECK or (self.dialect and self.dialect.prearm_health_only):
                 v.prearm_ok = bool(m.onboard_control_sensors_health & PREARM_CHECK)
         elif t == "EXTENDED_SYS_STATE":
             v.landed_state = m.landed_state
@@ -201,24 +261,35 @@ class GroundStation:
             v.texts.append(text.rstrip("\x00"))
         elif t == "COMMAND_ACK":
             self._acks.append(m)
+        elif t.startswith("UNKNOWN_") and m.get_msgId() == EVENT_MSG_ID:
+            ev = decode_event(payload_of(m.get_msgbuf()), self.events)
+            if ev is not None:
+                v.texts.append(ev.text)
         elif t in ("MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK", "MISSION_COUNT",
                    "MISSION_ITEM_INT", "MISSION_ITEM"):
             self._mission_msgs.append(m)
 
     def _drain(self, limit: int = 200) -> None:
-        """Process everything already received (bounded), without waiting."""
+        """Process everything already received (bounded), without waiting and without stepping a gate."""
         for _ in range(limit):
-            if not self.pump(0.0):
+            if not self._process(self.link.recv(0.0)):
                 return
 
     def wait_for(self, cond: Callable[[], bool], timeout_s: float, what: str,
                  status: Status = Status.ERROR) -> None:
-        """Pump until cond() holds; FlightError(status) naming `what` after timeout_s wall seconds."""
-        deadline = self.wall() + timeout_s
+        """Pump until cond() holds; FlightError(status) naming `what` after timeout_s on the protocol clock."""
+        deadline = self.now() + timeout_s
         while not cond():
-            if self.wall() > deadline:
+            if self.now() > deadline:
                 raise FlightError(status, f"timed out after {timeout_s:g} s waiting for {what}")
             self.pump(0.05)
+
+    def sleep(self, seconds: float) -> None:
+        """Keep reading for `seconds` on the protocol clock (simulation time through a gate)."""
+        end = self.now() + seconds
+        while self.now() < end - 1e-9:
+            left = max(0.0, end - self.now())
+            self.pump(min(0.05, left), step_s=min(WAIT_STEP_S, left))
 
     # ------------------------------------------------------------------ set-up
     def connect(self, timeout_s: float = 30.0) -> Dialect:
@@ -234,28 +305,40 @@ class GroundStation:
             self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, POSITION_INTERVAL_US, accept_any=True)
         self.command(mavlink.MAV_CMD_REQUEST_MESSAGE, 242, accept_any=True)   # HOME_POSITION
 
-    def wait_ready(self, timeout_s: float = 60.0) -> None:
-        """Ready to fly: 3-D GPS fix, home known, pre-arm checks good where the autopilot reports them."""
+    def wait_ready(self, timeout_s: float = READY_BUDGET_S) -> None:
+        """Ready to fly: 3-D GPS fix, home known, pre-arm checks good where the autopilot reports them.
+
+        `timeout_s` is on the protocol clock (simulation time through a gate): a real autopilot's
+        estimator converges in simulated seconds whatever the machine's speed. A vehicle that is
+        still not ready then ends the run `rejected` with its own last word on why.
+        """
         def ready() -> bool:
             v = self.view
             return v.gps_fix >= 3 and v.home is not None and v.prearm_ok is not False
-        deadline = self.wall() + timeout_s
-        last_home_req = 0.0
+        deadline = self.now() + timeout_s
+        last_home_req = -math.inf
         while not ready():
-            now = self.wall()
+            now = self.now()
             if now > deadline:
                 v = self.view
-                raise FlightError(Status.ERROR, f"vehicle not ready after {timeout_s:g} s "
-                                  f"(gps_fix={v.gps_fix}, home={'yes' if v.home else 'no'}, prearm={v.prearm_ok})")
+                raise FlightError(Status.REJECTED, f"vehicle not ready after {timeout_s:g} s "
+                                  f"(gps_fix={v.gps_fix}, home={'yes' if v.home else 'no'}, prearm={v.prearm_ok}): "
+                                  f"{self._last_text()}")
             if self.view.home is None and now - last_home_req > 1.0:
                 last_home_req = now
                 self._send_command(mavlink.MAV_CMD_REQUEST_MESSAGE, (242,))
-            self.pump(0.05)
+            self.pump(0.05, step_s=WAIT_STEP_S)
 
     # ------------------------------------------------------------------ commands
+    @property
+    def target(self) -> tuple[int, int]:
+        """(system, component) of the autopilot, from its HEARTBEAT (1, 1 before one was seen)."""
+        v = self.view
+        return (v.sysid if v.sysid is not None else 1), v.compid
+
     def _send_command(self, cmd: int, params: Sequence[float], confirmation: int = 0) -> None:
         p = list(params) + [0.0] * (7 - len(params))
-        self.link.send(mavlink.MAVLink_command_long_message(1, 1, cmd, confirmation, *p))
+        self.link.send(mavlink.MAVLink_command_long_message(*self.target, cmd, confirmation, *p))
 
     def command(self, cmd: int, *params: float, accept_any: bool = False,
                 timeout_s: float = COMMAND_TIMEOUT_S, retries: int = COMMAND_RETRIES) -> int:
@@ -263,9 +346,9 @@ class GroundStation:
         for attempt in range(retries + 1):
             self._acks = [a for a in self._acks if a.command != cmd]
             self._send_command(cmd, params, attempt)
-            deadline = self.wall() + timeout_s
+            deadline = self.now() + timeout_s
             while True:
-                expired = self.wall() >= deadline
+                expired = self.now() >= deadline
                 if expired:
                     self._drain()     # the ACK may sit behind a backlog of telemetry: read it all first
                 else:
@@ -281,24 +364,57 @@ class GroundStation:
         raise FlightError(Status.ERROR, f"no COMMAND_ACK for command {cmd} after {retries + 1} tries")
 
     def set_mode(self, name: str, timeout_s: float = 5.0) -> None:
-        """DO_SET_MODE into a named mode and wait until the HEARTBEAT shows it."""
+        """DO_SET_MODE into a named mode; wait until the HEARTBEAT shows it (only on the wall clock).
+
+        Through a clock gate the accepted COMMAND_ACK is enough (both families switch inside the
+        command handler): a 1 Hz HEARTBEAT falls into one set-up step or the next depending on the
+        autopilot's boot timing, and acting on it would move everything after it by a step.
+        """
         assert self.dialect is not None
         result = self.command(mavlink.MAV_CMD_DO_SET_MODE, *self.dialect.set_mode_params(name))
         if result != mavlink.MAV_RESULT_ACCEPTED:
             raise FlightError(Status.REJECTED, f"mode {name} refused (MAV_RESULT {result}): {self._last_text()}")
-        self.wait_for(lambda: self.view.mode == name, timeout_s, f"mode {name}")
+        if not self.clock.gated:
+            self.wait_for(lambda: self.view.mode == name, timeout_s, f"mode {name}")
 
-    def arm(self, timeout_s: float = 20.0) -> None:
-        """Arm, retrying while the autopilot says not yet (pre-arm checks settle after boot)."""
-        deadline = self.wall() + timeout_s
+    def _until_accepted(self, what: str, cmd: int, params: Sequence[float], budget_s: float) -> None:
+        """Send a command until it is accepted, RETRY_EVERY_S apart, for budget_s on the protocol clock.
+
+        A refusal while the autopilot is still converging (PX4's heading estimate, ArduCopter's
+        "Need Position Estimate", a mission not yet checked) is a reason to wait, not a result; one
+        that persists for the whole budget ends the run `rejected` with the autopilot's own reason.
+        """
+        deadline = self.now() + budget_s
         while True:
-            result = self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+            result = self.command(cmd, *params)
             if result == mavlink.MAV_RESULT_ACCEPTED:
-                self.wait_for(lambda: self.view.armed, 5.0, "the armed flag in HEARTBEAT")
                 return
-            if self.wall() > deadline:
-                raise FlightError(Status.REJECTED, f"arming refused (MAV_RESULT {result}): {self._last_text()}")
-            self.pump(0.5)
+            if self.now() + RETRY_EVERY_S > deadline:
+                raise FlightError(Status.REJECTED, f"{what} refused for {budget_s:g} s (MAV_RESULT {result}): "
+                                  f"{self._last_text()}")
+            self.sleep(RETRY_EVERY_S)
+
+    def arm(self, budget_s: float = ARM_BUDGET_S) -> None:
+        """Arm, retrying while the autopilot says not yet (pre-arm checks settle after boot).
+
+        An accepted arm command means armed (both families arm inside the handler): the flight
+        window opens there, and through a clock gate nothing waits for the next 1 Hz HEARTBEAT.
+        """
+        self._until_accepted("arming", mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1,), budget_s)
+        self._open_window()
+        if not self.clock.gated:
+            self.wait_for(lambda: self.view.armed, 5.0, "the armed flag in HEARTBEAT")
+
+    def _open_window(self) -> None:
+        """The flight (energy, trace, flight time) starts now, if start_mission began it and it is not open."""
+        if self.arming and not self.recording and self.end_sim_s is None:
+            self.recording = True
+            self.start_sim_s = self.view.sim_s
+
+    def sleep_until(self, sim_s: float) -> None:
+        """Through a clock gate: let the vehicle run until its clock reaches sim_s (no-op otherwise)."""
+        while self.clock.gated and self.now() < sim_s - 1e-9:
+            self.pump(0.05, step_s=min(SETTLE_STEP_S, sim_s - self.now()))
 
     def _last_text(self) -> str:
         return self.view.texts[-1] if self.view.texts else "no reason given"
@@ -310,12 +426,12 @@ class GroundStation:
         A refusal (an error MISSION_ACK) raises FlightError(REJECTED) naming the MAV_MISSION error.
         """
         assert self.dialect is not None
-        msgs = mission_messages(items, home, self.dialect)
-        count = mavlink.MAVLink_mission_count_message(1, 1, len(msgs), 0)
+        msgs = mission_messages(items, home, self.dialect, self.target)
+        count = mavlink.MAVLink_mission_count_message(*self.target, len(msgs), 0)
         self._mission_msgs.clear()
         last = count
         self.link.send(count)
-        deadline = self.wall() + REQUEST_TIMEOUT_S
+        deadline = self.now() + REQUEST_TIMEOUT_S
         retries = 0
         highest = -1
         while True:
@@ -327,7 +443,7 @@ class GroundStation:
                         last = msgs[m.seq]
                         self.link.send(last)
                         highest = max(highest, m.seq)
-                        deadline = self.wall() + REQUEST_TIMEOUT_S
+                        deadline = self.now() + REQUEST_TIMEOUT_S
                         retries = 0
                 elif t == "MISSION_ACK" and getattr(m, "mission_type", 0) == 0:
                     if m.type == mavlink.MAV_MISSION_ACCEPTED:
@@ -341,21 +457,21 @@ class GroundStation:
                         raise FlightError(Status.REJECTED, f"mission refused: {_mission_error_name(m.type)} "
                                           f"(after item {highest}): {self._last_text()}")
             self._mission_msgs.clear()
-            if self.wall() > deadline:
+            if self.now() > deadline:
                 retries += 1
                 if retries > UPLOAD_RETRIES:
                     raise FlightError(Status.ERROR, f"mission upload timed out (last item sent {highest})")
                 self.link.send(last)
-                deadline = self.wall() + REQUEST_TIMEOUT_S
+                deadline = self.now() + REQUEST_TIMEOUT_S
 
     def download(self) -> list:
         """Read the vehicle's mission back (MISSION_REQUEST_LIST, then each item with MISSION_REQUEST_INT)."""
         self._mission_msgs.clear()
         count = None
         for _ in range(UPLOAD_RETRIES + 1):
-            self.link.send(mavlink.MAVLink_mission_request_list_message(1, 1, 0))
-            deadline = self.wall() + REQUEST_TIMEOUT_S
-            while self.wall() < deadline and count is None:
+            self.link.send(mavlink.MAVLink_mission_request_list_message(*self.target, 0))
+            deadline = self.now() + REQUEST_TIMEOUT_S
+            while self.now() < deadline and count is None:
                 self.pump(0.02)
                 for m in self._mission_msgs:
                     if m.get_type() == "MISSION_COUNT" and getattr(m, "mission_type", 0) == 0:
@@ -369,9 +485,9 @@ class GroundStation:
         for seq in range(count):
             got = None
             for _ in range(UPLOAD_RETRIES + 1):
-                self.link.send(mavlink.MAVLink_mission_request_int_message(1, 1, seq, 0))
-                deadline = self.wall() + REQUEST_TIMEOUT_S
-                while self.wall() < deadline and got is None:
+                self.link.send(mavlink.MAVLink_mission_request_int_message(*self.target, seq, 0))
+                deadline = self.now() + REQUEST_TIMEOUT_S
+                while self.now() < deadline and got is None:
                     self.pump(0.02)
                     for m in self._mission_msgs:
                         if m.get_type() in ("MISSION_ITEM_INT", "MISSION_ITEM") and m.seq == seq:
@@ -382,51 +498,64 @@ class GroundStation:
             if got is None:
                 raise FlightError(Status.ERROR, f"mission download: item {seq} never came")
             items.append(got)
-        self.link.send(mavlink.MAVLink_mission_ack_message(1, 1, mavlink.MAV_MISSION_ACCEPTED, 0))
+        self.link.send(mavlink.MAVLink_mission_ack_message(*self.target, mavlink.MAV_MISSION_ACCEPTED, 0))
         return items
 
-    def verify(self, items: Sequence[MissionItem], home: Home) -> None:
-        """Download the mission and compare it with what was uploaded, item by item."""
+    def verify(self, items: Sequence[MissionItem], home: Home) -> tuple[MissionItem, ...]:
+        """Download the mission, check it is what this family holds of the upload, and return it.
+
+        The comparison is against the family's storage (Dialect.held: ArduCopter keeps whole
+        centimetres and whole seconds), and the returned items are the mission as the autopilot
+        holds and flies it, which the run records next to the generated input.
+        """
         assert self.dialect is not None
-        sent = mission_messages(items, home, self.dialect)
         got = self.download()
-        if len(got) != len(sent):
-            raise FlightError(Status.ERROR, f"mission read back has {len(got)} items, uploaded {len(sent)}")
-        for s, g in zip(sent, got):
-            if self.dialect.home_is_item0 and s.seq == 0:
-                continue
-            gx, gy = (g.x, g.y) if g.get_type() == "MISSION_ITEM_INT" else (round(g.x * 1e7), round(g.y * 1e7))
-            same = (s.command == g.command and abs(s.x - gx) <= 1 and abs(s.y - gy) <= 1
-                    and abs(s.z - g.z) < 0.01
-                    and all(abs(a - b) < 1e-3 for a, b in ((s.param1, g.param1), (s.param2, g.param2))))
+        held = items_from_download(got, self.dialect, home)
+        expect = [self.dialect.held(it) for it in items]
+        if len(held) != len(expect):
+            raise FlightError(Status.ERROR, f"mission read back has {len(held)} items, uploaded {len(expect)}")
+        for i, (e, g) in enumerate(zip(expect, held)):
+            same = (e.command == g.command and abs(e.lat_deg - g.lat_deg) <= 1.5e-7
+                    and abs(e.lon_deg - g.lon_deg) <= 1.5e-7 and _close(e.alt_m, g.alt_m, 1e-4)
+                    and (e.hold_s == g.hold_s or _close(e.hold_s, g.hold_s, 1e-4)))
             if not same:
-                raise FlightError(Status.ERROR, f"mission item {s.seq} read back differs "
-                                  f"(sent cmd {s.command} at {s.x},{s.y},{s.z:g}; got cmd {g.command} "
-                                  f"at {gx},{gy},{g.z:g})")
+                raise FlightError(Status.ERROR, f"mission item {self.dialect.seq_of_index(i)} read back differs "
+                                  f"from what {self.dialect.name} stores of it (expected cmd {e.command} at "
+                                  f"{e.lat_deg:.7f},{e.lon_deg:.7f},{e.alt_m:g} hold {e.hold_s:g}; got cmd "
+                                  f"{g.command} at {g.lat_deg:.7f},{g.lon_deg:.7f},{g.alt_m:g} hold {g.hold_s:g})")
+        return tuple(held)
 
     # ------------------------------------------------------------------ flying
-    def start_mission(self) -> None:
-        """Start the uploaded mission the family's way; energy recording starts here."""
+    def start_mission(self, settle_s: float = 0.0) -> None:
+        """Arm and start the uploaded mission the family's way; the flight window opens at the armed HEARTBEAT.
+
+        Refusals while the autopilot is still settling are retried on the protocol clock (see
+        _until_accepted). Through a clock gate the flight starts at `settle_s` on the vehicle clock
+        at the earliest (the launcher's figure for the autopilot: see harness/launch.py), and the
+        gate opens once the mission runs.
+        """
         assert self.dialect is not None
         d = self.dialect
-        self.recording = True
+        # Through a clock gate the flight starts at a fixed time on the vehicle clock, not the moment
+        # readiness was seen: which set-up step shows a 1-2 Hz status message depends on the boot's
+        # wall-clock timing, and a flight started one step later meets other sensor noise.
+        self.sleep_until(settle_s)
+        self.arming = True
         if d.arm_mode is not None:                # ArduCopter: GUIDED, arm, MISSION_START(0, 0)
             if self.view.mode != d.arm_mode:
                 self.set_mode(d.arm_mode)
             self.arm()
-            result = self.command(mavlink.MAV_CMD_MISSION_START, 0, 0)
-            if result != mavlink.MAV_RESULT_ACCEPTED:
-                raise FlightError(Status.REJECTED, f"MISSION_START refused (MAV_RESULT {result}): "
-                                  f"{self._last_text()}")
+            self._until_accepted("MISSION_START", mavlink.MAV_CMD_MISSION_START, (0, 0), START_BUDGET_S)
         else:                                     # PX4: MISSION_START switches to AUTO.MISSION and arms
-            result = self.command(mavlink.MAV_CMD_MISSION_START, 0, 0)
-            if result != mavlink.MAV_RESULT_ACCEPTED:
-                self.set_mode("AUTO.MISSION")
+            self._until_accepted("MISSION_START", mavlink.MAV_CMD_MISSION_START, (0, 0), START_BUDGET_S)
             try:
                 self.wait_for(lambda: self.view.armed, 3.0, "arming by MISSION_START")
             except FlightError:
+                if self.view.mode not in d.mission_modes:
+                    self.set_mode(d.mission_modes[0])
                 self.arm()
         self.flight_started = True
+        self.clock.release()
 
     def watch(self) -> None:
         """Pump until the vehicle has landed and disarmed after the mission (the watchdog ends it otherwise)."""
@@ -440,3 +569,27 @@ class GroundStation:
                 self._was_airborne = True
             return done()
         self.wait_for(track, 1e9, "landing")
+
+
+def _close(a: float, b: float, tol: float) -> bool:
+    return abs(a - b) <= tol or (math.isnan(a) and math.isnan(b))
+
+
+def items_from_download(msgs: Sequence, dialect: Dialect, home: Home) -> list[MissionItem]:
+    """MISSION_ITEM(_INT) messages read back from a vehicle as mission items (ArduPilot's home item dropped).
+
+    Altitudes in an absolute frame (0, 5) are turned into metres above `home`; relative frames
+    (3, 6) are kept as they are; a mission-frame item (2) keeps its z.
+    """
+    out = []
+    for m in msgs:
+        if dialect.home_is_item0 and m.seq == 0:
+            continue
+        if m.get_type() == "MISSION_ITEM_INT":
+            lat, lon = m.x / 1e7, m.y / 1e7
+        else:
+            lat, lon = float(m.x), float(m.y)
+        alt = float(m.z) - home.alt_m if m.frame in (FRAME_GLOBAL, 5) else float(m.z)
+        out.append(MissionItem(int(m.command), lat, lon, alt, float(m.param1), float(m.param2),
+                               float(m.param3), float(m.param4)))
+    return out

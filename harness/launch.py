@@ -35,6 +35,7 @@ ends every group: SIGTERM, then SIGKILL after a grace period.
 """
 from __future__ import annotations
 
+import math
 import os
 import re
 import shutil
@@ -48,6 +49,7 @@ from urllib.parse import parse_qsl
 
 from aircraft.geo import Home
 from aircraft.wind import Wind
+from harness.clock import GatedClock, WallClock
 from harness.errors import InputError
 from harness.link import port_free
 
@@ -62,13 +64,20 @@ ARDUCOPTER_PARAMS = PARAMS_DIR / "arducopter-iris.parm"
 PX4_PARAMS = PARAMS_DIR / "px4-iris.params"
 ARDUCOPTER_SPEEDUP = 1000.0
 ARDUCOPTER_RATE_HZ = 800.0
-ARDUCOPTER_MAX_INSTANCE = 255    # SITL stores --instance in a uint8       # SIM_RATE_HZ of sitl/params/arducopter-iris.parm
+ARDUCOPTER_MAX_INSTANCE = 255    # SITL stores --instance in a uint8
+# Through the clock gate a real autopilot's flight starts at a fixed time on its clock, after its
+# estimator has converged in every run (see GroundStation.start_mission): seen with the shared
+# builds, ArduCopter master's EKF3 uses GPS (arming allowed) about 42 s after boot, PX4 main's
+# pre-arm checks pass about 5 s after boot. `?settle=S` overrides it.
+ARDUCOPTER_SETTLE_S = 45.0
+PX4_SETTLE_S = 10.0
 PX4_AUTOSTART = 10016            # 10016_none_iris: quad-X Iris for an external simulator
 PX4_RATE_HZ = 250.0
 
 # option keys each kind takes (lower-case keys; upper-case keys are autopilot parameters)
-_OPTIONS = {"builtin": ("physics",), "arducopter": ("params", "defaults", "speedup", "pipeline"),
-            "px4": ("params", "defaults", "rate")}
+_OPTIONS = {"builtin": ("physics",),
+            "arducopter": ("params", "defaults", "speedup", "pipeline", "gate", "settle"),
+            "px4": ("params", "defaults", "rate", "gate", "settle")}
 
 
 @dataclass(frozen=True)
@@ -128,6 +137,8 @@ def parse_spec(text: str, where: str = "controller") -> ControllerSpec:
         except ValueError:
             raise InputError(f"{where}: parameter {name}={value!r} is not a number") from None
     opts = dict(options)
+    if opts.get("gate", "1") not in ("0", "1"):
+        raise InputError(f"{where}: gate={opts['gate']!r}: expected 1 (hold the clock during set-up) or 0")
     if kind == "builtin":
         if target not in BUILTIN_ALIASES:
             raise InputError(f"{where}: unknown built-in {target!r} (known: arducopter, px4)")
@@ -139,9 +150,7 @@ def parse_spec(text: str, where: str = "controller") -> ControllerSpec:
     else:
         target = os.path.abspath(os.path.expanduser(target))
         if kind == "arducopter":
-            if not os.path.isfile(target) or not os.access(target, os.X_OK):
-                raise InputError(f"{where}: {target}: no such executable (an ArduCopter SITL binary, "
-                                 f"e.g. ardupilot/build/sitl/bin/arducopter)")
+            target = arducopter_binary(target, where)
             if "speedup" in opts:
                 try:
                     if float(opts["speedup"]) <= 0:
@@ -156,6 +165,8 @@ def parse_spec(text: str, where: str = "controller") -> ControllerSpec:
                         raise ValueError
                 except ValueError:
                     raise InputError(f"{where}: rate={opts['rate']!r} is not a rate in 50..2000 Hz") from None
+        if "settle" in opts:
+            _number_option(opts["settle"], "settle", 0.0, 600.0, where)
         if "params" in opts:
             path = os.path.abspath(os.path.expanduser(opts["params"]))
             if not os.path.isfile(path):
@@ -164,29 +175,125 @@ def parse_spec(text: str, where: str = "controller") -> ControllerSpec:
     return ControllerSpec(kind, target, tuple(params), text, tuple(options))
 
 
-def px4_build(path: str, where: str = "controller") -> tuple[str, str]:
-    """(build folder, bin/px4) of a PX4 SITL build given as its folder or its px4 binary."""
+def _number_option(text: str, name: str, lo: float, hi: float, where: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not lo <= value <= hi:
+        raise InputError(f"{where}: {name}={text!r} is not a number in {lo:g}..{hi:g}")
+    return value
+
+
+def _is_elf_executable(path: str) -> bool:
+    try:
+        with open(path, "rb") as f:
+            return f.read(4) == b"\x7fELF" and os.access(path, os.X_OK)
+    except OSError:
+        return False
+
+
+# where an ArduCopter SITL binary sits below a folder a user may give: the binary's folder, the
+# waf build folder, the board folder, the source tree
+_ARDUCOPTER_PLACES = ("arducopter", "bin/arducopter", "sitl/bin/arducopter", "build/sitl/bin/arducopter")
+
+
+def arducopter_binary(path: str, where: str = "controller") -> str:
+    """The ArduCopter SITL executable of a SPEC target: the binary itself or a folder holding it.
+
+    One line (InputError) for anything else: a missing path, a folder without the binary, a file
+    that is not an executable program.
+    """
     p = os.path.abspath(path)
+    if os.path.isdir(p):
+        for rel in _ARDUCOPTER_PLACES:
+            cand = os.path.join(p, rel)
+            if os.path.isfile(cand):
+                p = cand
+                break
+        else:
+            raise InputError(f"{where}: {path}: a folder without an ArduCopter SITL binary (looked for "
+                             f"{', '.join(_ARDUCOPTER_PLACES)}; build one with ./waf configure --board sitl && "
+                             f"./waf copter)")
+    if not os.path.exists(p):
+        raise InputError(f"{where}: {path}: no such file (an ArduCopter SITL binary, "
+                         f"e.g. ardupilot/build/sitl/bin/arducopter, or its folder)")
+    if not _is_elf_executable(p):
+        raise InputError(f"{where}: {p}: not an executable program (an ArduCopter SITL binary, "
+                         f"e.g. ardupilot/build/sitl/bin/arducopter)")
+    return p
+
+
+def px4_build(path: str, where: str = "controller") -> tuple[str, str]:
+    """(build folder, bin/px4) of a PX4 SITL build given as its folder (or the source tree) or its px4 binary.
+
+    One line (InputError) for a path that is not a usable build: no bin/px4 program, no etc/
+    startup scripts beside it, or no airframe 10016_none_iris (the one for an external simulator).
+    """
+    p = os.path.abspath(path)
+    if os.path.isdir(p) and not os.path.exists(os.path.join(p, "bin", "px4")) \
+            and os.path.exists(os.path.join(p, "build", "px4_sitl_default", "bin", "px4")):
+        p = os.path.join(p, "build", "px4_sitl_default")          # the source tree
     if os.path.isdir(p):
         build, binary = p, os.path.join(p, "bin", "px4")
     else:
         binary = p
         build = os.path.dirname(os.path.dirname(p))
-    if not os.path.isfile(binary) or not os.access(binary, os.X_OK):
-        raise InputError(f"{where}: {binary}: no such executable (a PX4 SITL build: "
+    if not os.path.exists(binary):
+        raise InputError(f"{where}: {path}: no PX4 SITL build there (expected bin/px4: "
                          f"PX4-Autopilot/build/px4_sitl_default or its bin/px4)")
-    if not os.path.isdir(os.path.join(build, "etc")):
-        raise InputError(f"{where}: {build}: not a PX4 SITL build folder (no etc/ beside bin/)")
+    if not _is_elf_executable(binary):
+        raise InputError(f"{where}: {binary}: not an executable program (a PX4 SITL build's bin/px4)")
+    if not os.path.isfile(os.path.join(build, "etc", "init.d-posix", "rcS")):
+        raise InputError(f"{where}: {build}: not a PX4 SITL build folder (no etc/init.d-posix/rcS beside bin/)")
+    airframes = os.path.join(build, "etc", "init.d-posix", "airframes")
+    if not any(n.startswith(f"{PX4_AUTOSTART}_") for n in (os.listdir(airframes) if os.path.isdir(airframes) else ())):
+        raise InputError(f"{where}: {build}: this PX4 build has no airframe {PX4_AUTOSTART}_none_iris "
+                         f"(etc/init.d-posix/airframes), which cpsdiff flies through its simulator link")
     return build, binary
+
+
+def px4_private_bin(build: str, binary: str, bin_dir: str) -> str:
+    """A private bin/ for one PX4 run: px4 and its px4-<module> command links; returns its px4.
+
+    PX4's startup scripts run every module as `px4-<module>`, a symlink to px4 found through the
+    folder of argv[0]. A build folder that was copied without its symlinks (each link turned into
+    a file holding the text "px4") cannot start; the private folder has real links whatever the
+    build's state, and leaves the build untouched.
+    """
+    os.makedirs(bin_dir, exist_ok=True)
+    own = os.path.join(bin_dir, "px4")
+    os.symlink(os.path.realpath(binary), own)
+    src_bin = os.path.dirname(binary)
+    for name in sorted(os.listdir(src_bin)):
+        if name == "px4" or not name.startswith("px4-"):
+            continue
+        src = os.path.join(src_bin, name)
+        dst = os.path.join(bin_dir, name)
+        if os.path.islink(src) or (os.path.isfile(src) and os.path.getsize(src) <= 16
+                                   and open(src, "rb").read().strip() == b"px4"):
+            os.symlink("px4", dst)                 # a module command: px4 dispatches on argv[0]
+        else:
+            os.symlink(os.path.realpath(src), dst)  # px4-alias.sh and other helpers
+    return own
 
 
 @dataclass
 class Launched:
-    """The processes of one controller, each in its own process group."""
+    """The processes of one controller, each in its own process group, and how to talk to its clock.
+
+    `clock` is the ground station's end of the bridge's clock gate (harness/clock.py) when there
+    is a bridge, else a wall clock; `events` PX4's event metadata (to read its refusals); `stale`
+    the files an abruptly ended autopilot leaves behind (PX4's /tmp/px4-sock-N), removed by stop().
+    """
 
     procs: list[subprocess.Popen] = field(default_factory=list)
     names: list[str] = field(default_factory=list)
     log_dir: str = ""
+    clock: object = field(default_factory=WallClock)
+    events: object = None
+    stale: list[str] = field(default_factory=list)
+    settle_s: float = 0.0      # through the gate, the flight starts at this vehicle time at the earliest
 
     def dead(self) -> str | None:
         """Why the controller is no longer running (a process exited), or None."""
@@ -198,7 +305,14 @@ class Launched:
         return None
 
     def stop(self, grace_s: float = 3.0) -> None:
-        """End every process group: SIGCONT (a stopped process cannot die politely), SIGTERM, then SIGKILL."""
+        """End every process group: SIGCONT (a stopped process cannot die politely), SIGTERM, then SIGKILL.
+
+        The clock gate opens first: an autopilot waiting for its physics obeys no SIGTERM.
+        """
+        try:
+            self.clock.close()
+        except OSError:
+            pass
         for p in self.procs:
             for sig in (signal.SIGCONT, signal.SIGTERM):
                 try:
@@ -220,19 +334,77 @@ class Launched:
                 p.wait(timeout=5.0)
             except subprocess.TimeoutExpired:
                 pass
+        for path in self.stale:
+            remove_stale_socket(path)
+
+
+SETPRIV = shutil.which("setpriv")
+
+
+def _die_with_parent(sig: int) -> None:
+    """In the child before exec: PR_SET_PDEATHSIG (fallback when util-linux's setpriv is missing)."""
+    import ctypes
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, sig)
+    except (OSError, AttributeError):
+        pass
 
 
 def _start(cmd: list[str], log_dir: str, name: str, cwd: str | None = None,
-           env: dict[str, str] | None = None) -> subprocess.Popen:
+           env: dict[str, str] | None = None, death_signal: str = "KILL") -> subprocess.Popen:
+    """Start one process in its own session, logs in log_dir, ended by the kernel if its parent dies.
+
+    `death_signal` (KILL, or TERM for our own processes, which clean up on it) is delivered when
+    the thread that started it ends: a harness that is SIGKILLed leaves no autopilot behind (a
+    real binary waiting for its physics obeys nothing but SIGKILL).
+    """
     os.makedirs(log_dir, exist_ok=True)
     out = open(os.path.join(log_dir, f"{name}.stdout.log"), "wb")
     err = open(os.path.join(log_dir, f"{name}.stderr.log"), "wb")
+    preexec = None
+    if SETPRIV:
+        cmd = [SETPRIV, f"--pdeathsig={death_signal}", "--", *cmd]
+    else:
+        sig = getattr(signal, f"SIG{death_signal}")
+        preexec = lambda: _die_with_parent(sig)      # noqa: E731
     try:
         return subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=out, stderr=err, start_new_session=True,
-                                cwd=cwd or log_dir, env=env)
+                                cwd=cwd or log_dir, env=env, preexec_fn=preexec)
     finally:
         out.close()
         err.close()
+
+
+def px4_socket(instance: int) -> str:
+    """The UNIX socket a PX4 SITL instance serves its px4-<module> commands on."""
+    return f"/tmp/px4-sock-{instance}"
+
+
+def socket_alive(path: str) -> bool:
+    """True if a process accepts connections on this UNIX socket."""
+    import socket as _socket
+    if not os.path.exists(path):
+        return False
+    s = _socket.socket(_socket.AF_UNIX, _socket.SOCK_STREAM)
+    s.settimeout(0.2)
+    try:
+        s.connect(path)
+        return True
+    except OSError:
+        return False
+    finally:
+        s.close()
+
+
+def remove_stale_socket(path: str) -> bool:
+    """Remove a UNIX socket nobody serves any more (a SIGKILLed PX4's); True if removed."""
+    if os.path.lexists(path) and not socket_alive(path):
+        try:
+            os.unlink(path)
+            return True
+        except OSError:
+            return False
+    return False
 
 
 def _wind_args(wind: Wind | None) -> list[str]:
@@ -266,14 +438,16 @@ def builtin_command(spec: ControllerSpec, instance: int, gcs_port: int, seed: in
 
 
 def bridge_command(link: str, instance: int, home: Home, wind: Wind | None, rate_hz: float | None = None,
-                   seed: int = 0, pipeline: bool = False) -> list[str]:
-    """The command line of `cpsdiff physics` serving one link for one instance."""
+                   seed: int = 0, pipeline: bool = False, gate: tuple[str, int] | None = None) -> list[str]:
+    """The command line of `cpsdiff physics` serving one link for one instance (held by `gate` if given)."""
     cmd = [sys.executable, "-m", "aircraft.bridge", "--link", link, "--instance", str(instance),
            "--home", _home_arg(home), "--seed", str(seed)]
     if rate_hz:
         cmd += ["--rate", repr(float(rate_hz))]
     if pipeline:
         cmd.append("--pipeline")
+    if gate is not None:
+        cmd += ["--gate", f"{gate[0]}:{gate[1]}"]
     return cmd + _wind_args(wind)
 
 
@@ -366,6 +540,11 @@ def prepare_px4(spec: ControllerSpec, instance: int, gcs_port: int, workdir: str
     build, binary = px4_build(spec.target)
     etc = os.path.join(workdir, "etc")
     shutil.copytree(os.path.join(build, "etc"), etc, symlinks=False)
+    for root, dirs, files in os.walk(etc):         # a read-only build gives read-only copies
+        for name in dirs + files:
+            path = os.path.join(root, name)
+            os.chmod(path, os.stat(path).st_mode | 0o200)
+    binary = px4_private_bin(build, binary, os.path.join(workdir, "bin"))
     rc_params = os.path.join(etc, "init.d-posix", "px4-rc.params")
     with open(rc_params, "a") as f:
         f.write("\n# cpsdiff: frame parameters, params=FILE, ?NAME=value overrides\n")
@@ -407,6 +586,15 @@ def launch(spec: ControllerSpec, instance: int, gcs_port: int, seed: int, home: 
         proc = _start(cmd, log_dir, "sitl")
         return Launched([proc], [f"{spec.target} SITL"], log_dir)
     launched = Launched([], [], log_dir)
+    default_settle = {"arducopter": ARDUCOPTER_SETTLE_S, "px4": PX4_SETTLE_S}.get(spec.kind, 0.0)
+    launched.settle_s = float(spec.option("settle", str(default_settle)))
+    piped = spec.kind == "arducopter" and spec.option("pipeline", "0") not in ("0", "", "false", "no")
+    gate = None
+    # The built-ins freeze their own physics at rest (a gate would never see a step to hold); a
+    # real binary runs its clock from boot and is held by the gate during set-up.
+    if spec.kind != "builtin" and spec.option("gate", "1") != "0" and not piped:
+        launched.clock = GatedClock()
+        gate = launched.clock.address
 
     def started(proc: subprocess.Popen, name: str, autopilot: bool) -> None:
         if autopilot:
@@ -418,8 +606,8 @@ def launch(spec: ControllerSpec, instance: int, gcs_port: int, seed: int, home: 
 
     try:
         if spec.kind == "builtin":
-            started(_start(bridge_command(spec.physics, instance, home, wind, rate_hz=400.0, seed=seed),
-                           log_dir, "physics"), "physics bridge", False)
+            started(_start(bridge_command(spec.physics, instance, home, wind, rate_hz=400.0, seed=seed, gate=gate),
+                           log_dir, "physics", death_signal="TERM"), "physics bridge", False)
             started(_start(builtin_command(spec, instance, gcs_port, seed, home, wind, speedup), log_dir, "sitl"),
                     f"{spec.target} SITL ({spec.physics})", True)
         elif spec.kind == "arducopter":
@@ -428,17 +616,22 @@ def launch(spec: ControllerSpec, instance: int, gcs_port: int, seed: int, home: 
                 raise InputError(f"{spec.label}: ArduCopter SITL instances are 0..{ARDUCOPTER_MAX_INSTANCE}, "
                                  f"got {instance} (use an InstancePool below 256)")
             workdir = _fresh_dir(os.path.join(log_dir, "arducopter"))
-            piped = spec.option("pipeline", "0") not in ("0", "", "false", "no")
             started(_start(bridge_command("ardupilot-json", instance, home, wind, rate_hz=arducopter_rate(spec),
-                                          seed=seed, pipeline=piped), log_dir, "physics"), "physics bridge", False)
+                                          seed=seed, pipeline=piped, gate=gate), log_dir, "physics",
+                           death_signal="TERM"), "physics bridge", False)
             started(_start(arducopter_command(spec, instance, gcs_port, home, workdir, speedup),
                            log_dir, "arducopter", cwd=workdir), "arducopter SITL", True)
         else:
             workdir = _fresh_dir(os.path.join(log_dir, "px4"))
             rate = float(spec.option("rate", str(PX4_RATE_HZ)))
-            started(_start(bridge_command("px4-hil", instance, home, wind, rate_hz=rate, seed=seed),
-                           log_dir, "physics"), "physics bridge", False)
+            sock = px4_socket(instance)
+            remove_stale_socket(sock)              # a SIGKILLed PX4 of an earlier run leaves it behind
+            launched.stale.append(sock)
+            started(_start(bridge_command("px4-hil", instance, home, wind, rate_hz=rate, seed=seed, gate=gate)
+                           + ["--stale", sock], log_dir, "physics", death_signal="TERM"), "physics bridge", False)
             cmd, env = prepare_px4(spec, instance, gcs_port, workdir)
+            from harness.px4_events import EventCatalog
+            launched.events = EventCatalog.for_px4_build(px4_build(spec.target)[0])
             started(_start(cmd, log_dir, "px4", cwd=os.path.join(workdir, "rootfs"), env=env), "px4 SITL", True)
     except BaseException:
         launched.stop(0.5)
@@ -454,7 +647,8 @@ def instance_ports_free(i: int) -> bool:
            18570 + i, 14580 + i)                 # PX4 GCS and API links
     tcp = (4560 + i,                             # px4-hil physics
            5760 + STRIDE * i, 5762 + STRIDE * i, 5763 + STRIDE * i)   # ArduCopter serial ports
-    return all(port_free(p) for p in udp) and all(port_free(p, tcp=True) for p in tcp)
+    return (all(port_free(p) for p in udp) and all(port_free(p, tcp=True) for p in tcp)
+            and not socket_alive(px4_socket(i)))
 
 
 class InstancePool:

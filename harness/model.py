@@ -106,6 +106,10 @@ class RunResult:
     wall_s: float = 0.0
     log_dir: str = ""
     controller: str = ""
+    # the mission as this autopilot holds and flies it (read back after the upload, item dicts as in
+    # harness/codec.py): ArduCopter keeps whole centimetres and whole seconds of what was sent
+    held_items: list[dict[str, Any]] = field(default_factory=list)
+    armed_sim_s: float | None = None      # the vehicle clock at the armed HEARTBEAT that opened the flight
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)

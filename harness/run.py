@@ -12,6 +12,7 @@ import time
 from dataclasses import dataclass, field
 
 from aircraft.geo import Home
+from harness.codec import item_to_dict
 from harness.energy import EnergyModel, distance_flown
 from harness.gcs import FlightError, GroundStation
 from harness.launch import ControllerSpec, InstancePool, launch
@@ -54,12 +55,13 @@ def fly_one(spec: ControllerSpec, inp: Input, home: Home, opts: RunOptions, log_
     launched = None
     gcs = None
     status, reason = Status.OK, ""
+    held_items: list[dict] = []
     sim_budget = opts.budgets.sim_time_s or derive_sim_budget(inp.mission.items, home)
     try:
         port = via(link.address[1]) if via else link.address[1]
         launched = launch(spec, instance, port, opts.seed, home, inp.wind, log_dir, opts.speedup)
         dog = Watchdog(opts.budgets, sim_budget, opts.fence, launched.dead, time.monotonic, stop.is_set)
-        gcs = GroundStation(link, opts.energy, check=dog)
+        gcs = GroundStation(link, opts.energy, check=dog, clock=launched.clock, events=launched.events)
         if listener is not None:
             gcs.listeners.append(listener)
         gcs.connect()
@@ -67,8 +69,11 @@ def fly_one(spec: ControllerSpec, inp: Input, home: Home, opts: RunOptions, log_
         gcs.wait_ready()
         gcs.upload(inp.mission.items, home)
         if opts.verify_upload:
-            gcs.verify(inp.mission.items, home)
-        gcs.start_mission()
+            held = gcs.verify(inp.mission.items, home)
+        else:
+            held = tuple(gcs.dialect.held(it) for it in inp.mission.items)
+        held_items = [item_to_dict(it) for it in held]
+        gcs.start_mission(launched.settle_s)
         gcs.watch()
     except FlightError as exc:
         status, reason = exc.status, exc.reason
@@ -79,7 +84,7 @@ def fly_one(spec: ControllerSpec, inp: Input, home: Home, opts: RunOptions, log_
             launched.stop()
         link.close()
     result = RunResult(status=status, reason=reason, controller=spec.label, log_dir=log_dir,
-                       wall_s=time.monotonic() - t0)
+                       wall_s=time.monotonic() - t0, held_items=held_items)
     trace = Trace.empty()
     if gcs is not None:
         summary = gcs.energy.summary()
@@ -93,6 +98,7 @@ def fly_one(spec: ControllerSpec, inp: Input, home: Home, opts: RunOptions, log_
         result.sample_gaps = summary.gaps
         result.samples = summary.samples
         result.sim_time_s = gcs.end_sim_s if gcs.end_sim_s is not None else gcs.view.sim_s
+        result.armed_sim_s = gcs.start_sim_s
         result.distance_m = distance_flown(trace.pos_ned) if len(trace) > 1 else 0.0
         if status is Status.OK and summary.samples < 2:
             result.status, result.reason = Status.ERROR, "no SERVO_OUTPUT_RAW samples during the flight"

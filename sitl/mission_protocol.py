@@ -8,6 +8,7 @@ upload is cancelled, as the real autopilots do.
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -154,7 +155,7 @@ class MissionServer:
                 self._upload = None
                 self._ack(peer, msg.get_srcSystem(), msg.get_srcComponent(), error)
                 return
-        up.items.append(item)
+        up.items.append(stored_as(self.family, item))
         if len(up.items) < up.count:
             self._request(up, len(up.items), now_wall)
             return
@@ -245,6 +246,42 @@ def _stored_from_msg(msg) -> StoredItem:
         lat, lon = float(msg.x), float(msg.y)
     return StoredItem(msg.seq, msg.frame, msg.command, msg.param1, msg.param2, msg.param3, msg.param4,
                       lat, lon, float(msg.z), msg.autocontinue)
+
+
+def _f32(x: float) -> float:
+    return struct.unpack("<f", struct.pack("<f", x))[0]
+
+
+def stored_as(family: Family, it: StoredItem) -> StoredItem:
+    """The item as the family keeps it in its mission storage: what it flies and what a download returns.
+
+    ArduPilot (AP_Mission, checked against ArduCopter master SITL): the altitude as whole
+    centimetres, truncated from float(z) * 100 in single precision, read back as cm * 0.01f in
+    GLOBAL_RELATIVE_ALT (3) or GLOBAL (0); the hold of WAYPOINT and the time of LOITER_TIME
+    (param1) as whole seconds in a uint16, truncated; a WAYPOINT keeps none of param2..4.
+    PX4 (checked against PX4 main SITL): single-precision params and z; a WAYPOINT drops its
+    param3 (pass radius) and a LAND its param1 (abort altitude). Items are validated before.
+    """
+    if family.home_is_item0:            # ArduPilot
+        cm = math.trunc(_f32(_f32(it.z) * _f32(100.0)))
+        z = _f32(_f32(float(cm)) * _f32(0.01))
+        frame = {FRAME_GLOBAL_RELATIVE_ALT_INT: FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_INT: FRAME_GLOBAL}.get(
+            it.frame, it.frame)
+        p1, p2, p3, p4 = it.param1, it.param2, it.param3, it.param4
+        if it.command in (CMD_WAYPOINT, CMD_LOITER_TIME):
+            p1 = float(min(65535, max(0, math.trunc(p1))))
+        if it.command == CMD_WAYPOINT:
+            p2 = p3 = p4 = 0.0
+        if it.command not in NAV_COMMANDS:
+            z, frame = it.z, it.frame
+        return StoredItem(it.seq, frame, it.command, p1, p2, p3, p4, it.lat_deg, it.lon_deg, z, it.autocontinue)
+    p1, p2, p3, p4 = (_f32(v) for v in (it.param1, it.param2, it.param3, it.param4))
+    if it.command == CMD_WAYPOINT:
+        p3 = 0.0
+    if it.command == CMD_LAND:
+        p1 = 0.0
+    return StoredItem(it.seq, it.frame, it.command, p1, p2, p3, p4, it.lat_deg, it.lon_deg, _f32(it.z),
+                      it.autocontinue)
 
 
 def validate_item(it: StoredItem) -> int | None:

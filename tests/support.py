@@ -58,11 +58,12 @@ class LossyRelay:
         self.gside.close()
 
 
-def sitl_processes(under: str | None = None) -> list[int]:
+def sitl_processes(under: str | None = None, instances: range | None = None) -> list[int]:
     """PIDs of built-in SITL processes (python -m sitl) alive, zombies excluded.
 
-    With `under`, only those whose working directory (their run's log folder) is inside it,
-    so a test sees its own processes and not those of anything else running on the machine.
+    With `under`, only those whose working directory (their run's log folder) is inside it; with
+    `instances`, only those started with an --instance in that range. So a test sees its own
+    processes and not those of anything else running on the machine.
     """
     pids = []
     for d in os.listdir("/proc"):
@@ -75,13 +76,19 @@ def sitl_processes(under: str | None = None) -> list[int]:
                 state = f.read().rsplit(b")", 1)[1].split()[0]
         except OSError:
             continue
-        if b"-m" in cmd and b"sitl" in cmd and state != b"Z":
-            if under is not None:
-                try:
-                    cwd = os.readlink(f"/proc/{d}/cwd")
-                except OSError:
+        if b"-m" not in cmd or b"sitl" not in cmd or state == b"Z":
+            continue
+        if under is not None:
+            try:
+                if not os.readlink(f"/proc/{d}/cwd").startswith(str(under)):
                     continue
-                if not cwd.startswith(str(under)):
+            except OSError:
+                continue
+        if instances is not None:
+            try:
+                if int(cmd[cmd.index(b"--instance") + 1]) not in instances:
                     continue
-            pids.append(int(d))
+            except (ValueError, IndexError):
+                continue
+        pids.append(int(d))
     return pids

@@ -25,6 +25,7 @@ from harness.executor import FlightSetup, LocalExecutor
 from harness.model import Status
 from harness.space import InputSpace
 from harness.store import Store
+from tests.support import sitl_processes
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = load_scenario(REPO / "scenarios" / "paper.yaml")
@@ -36,21 +37,8 @@ pytestmark = pytest.mark.skipif(not all((REPO / "sitl" / f).exists() for f in ("
 
 
 def our_sitl_processes() -> list[int]:
-    """PIDs of built-in SITL processes with an instance number of these tests, zombies excluded."""
-    pids = []
-    for d in os.listdir("/proc"):
-        if not d.isdigit():
-            continue
-        try:
-            cmd = open(f"/proc/{d}/cmdline", "rb").read().split(b"\0")
-            state = open(f"/proc/{d}/stat", "rb").read().rsplit(b")", 1)[1].split()[0]
-        except OSError:
-            continue
-        if b"sitl" in cmd and b"--instance" in cmd and state != b"Z":
-            inst = int(cmd[cmd.index(b"--instance") + 1])
-            if BASE <= inst < BASE + 80:
-                pids.append(int(d))
-    return pids
+    """PIDs of built-in SITL processes with an instance number of these tests."""
+    return sitl_processes(instances=range(BASE, BASE + 80))
 
 
 def wait_no_sitl(timeout: float = 20.0) -> list[int]:

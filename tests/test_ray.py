@@ -37,6 +37,7 @@ from harness.executor import FlightSetup, LocalExecutor  # noqa: E402
 from harness.executor_ray import (HOLDER_ENV, NodeInstancePool, RayExecutor, holder_tag,  # noqa: E402
                                   reap_orphans, tagged_processes)
 from harness.store import Store  # noqa: E402
+from tests.support import sitl_processes
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = load_scenario(REPO / "scenarios" / "paper.yaml")
@@ -49,19 +50,8 @@ ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
 
 
 def our_sitl_processes() -> list[int]:
-    pids = []
-    for d in os.listdir("/proc"):
-        if not d.isdigit():
-            continue
-        try:
-            cmd = open(f"/proc/{d}/cmdline", "rb").read().split(b"\0")
-            state = open(f"/proc/{d}/stat", "rb").read().rsplit(b")", 1)[1].split()[0]
-        except OSError:
-            continue
-        if b"sitl" in cmd and b"--instance" in cmd and state != b"Z":
-            if BASE <= int(cmd[cmd.index(b"--instance") + 1]) < BASE + 2 * COUNT:
-                pids.append(int(d))
-    return pids
+    """PIDs of built-in SITL processes with an instance number of these tests."""
+    return sitl_processes(instances=range(BASE, BASE + 2 * COUNT))
 
 
 def gone(pids, timeout=20.0) -> list[int]:

@@ -134,6 +134,11 @@ class JsonServer:
         self.pipeline = bool(getattr(opts, "pipeline", False))
         self._pending = None
         self._next_reply = b""
+        self.gate = None
+        if getattr(opts, "gate", None):
+            from aircraft.gate import Gate
+            self.gate = Gate(opts.gate)
+        self._stopper = lambda: False
 
     def describe(self) -> str:
         rate = "rate=frame_rate" if self.follow_rate else f"rate={self.core.rate_hz:g}Hz"
@@ -176,6 +181,11 @@ class JsonServer:
             self._pending = pwm
             self.last_reply = self._next_reply
             return self.last_reply
+        gate = self.gate
+        if gate is not None:
+            t = core.vehicle.time_s
+            if not gate.hold(t, t + core.dt, self._stopper):
+                return None
         state = core.step(motors_from_pwm(pwm))
         self.last_reply = self._reply(state)
         return self.last_reply
@@ -197,6 +207,7 @@ class JsonServer:
         after, pipelined = self.after_send, self.pipeline
         opts = self.opts
         core = self.core
+        self._stopper = stopper
         while not stopper():
             try:
                 data, addr = recv(2048)

@@ -210,6 +210,10 @@ class HilServer:
         self.stale_answers = 0
         self.last_batch_us = 0
         self.conn: socket.socket | None = None
+        self.gate = None
+        if getattr(opts, "gate", None):
+            from aircraft.gate import Gate
+            self.gate = Gate(opts.gate)
 
     def describe(self) -> str:
         return f"rate={self.core.rate_hz:g}Hz"
@@ -350,6 +354,13 @@ class HilServer:
                     core.log(f"ending: autopilot silent for over {opts.silent_exit_s:g} s")
                 continue
             self._stale_since = None
+            gate = self.gate
+            if gate is not None:
+                t = core.vehicle.time_s
+                if not gate.allows(t + core.dt):
+                    if not gate.hold(t, t + core.dt, stopper):
+                        return
+                    next_free = time.monotonic() + pace      # no burst of free-running steps after a hold
             state = core.step(motors)
             try:
                 conn.sendall(self.batch(state))
@@ -380,3 +391,5 @@ class HilServer:
         if self.conn is not None:
             self.conn.close()
         self.listener.close()
+        if self.gate is not None:
+            self.gate.close()
