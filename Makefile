@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 CPSDIFF := $(VENV)/bin/cpsdiff
 STAMP  := $(VENV)/.setup-stamp
 
-.PHONY: setup test demo bench clean
+.PHONY: setup test demo bench clean real
 
 setup: $(STAMP)
 
@@ -34,14 +34,34 @@ demo: $(STAMP)
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache
 
-# -- search campaigns (issue 5) ------------------------------------------------------------------
+# Real ArduCopter against real PX4 (AC, PX4 as above) on the smoke mission, three flights: their
+# spread, then Fig. 3's horizontal mission.
+real: $(STAMP)
+	@mkdir -p $(DEMO)
+	$(CPSDIFF) fly --scenario scenarios/smoke.yaml --a arducopter:$(abspath $(AC)) --b px4:$(abspath $(PX4)) \
+	    --repeats 3 --out $(DEMO)/real-smoke
+	$(CPSDIFF) fly --scenario scenarios/fig3.yaml --mission horizontal --a arducopter:$(abspath $(AC)) \
+	    --b px4:$(abspath $(PX4)) --out $(DEMO)/real-horizontal
+
+# -- search campaigns ----------------------------------------------------------------------------
 # make random | hcrr | ar | tpe | cmaes   one campaign: ITER evaluations, seed SEED, on SCENARIO,
 #                                         stored in results/<algorithm>.db, then its report
 # make compare                            every algorithm x seeds 1..SEEDS (the paper's trials),
 #                                         one database per algorithm in results/compare/, one report
 # Re-running a target continues its campaigns (--resume); delete results/ to start afresh.
+# REAL=1 runs them on real ArduCopter against real PX4 (scenarios/paper-real.yaml, results/real/).
 # Defaults finish in minutes here: ITER=30 for one campaign; compare ITER=10 SEEDS=2 unless given
 # (the paper's study is `make compare ITER=100 SEEDS=5`). WORKERS= paired runs in parallel.
+# REAL=1: the same campaigns on the real autopilots, ArduCopter (AC) against PX4 (PX4): the
+# shared builds next to this repository unless given (make ar REAL=1 AC=PATH PX4=PATH).
+REAL       ?=
+AC         ?= ../shared/autopilots/arducopter-master
+PX4        ?= ../shared/autopilots/px4-main
+ifneq ($(REAL),)
+SCENARIO   ?= scenarios/paper-real.yaml
+RESULTS    ?= results/real
+REAL_ARGS  := --a arducopter:$(abspath $(AC)) --b px4:$(abspath $(PX4))
+endif
 SCENARIO   ?= scenarios/paper.yaml
 ITER       ?= 30
 SEED       ?= 1
@@ -51,7 +71,7 @@ RESULTS    ?= results
 ALGORITHMS ?= random hcrr ar tpe cmaes
 SEARCH_ARGS ?=
 COMPARE_ITER = $(if $(filter command line environment,$(origin ITER)),$(ITER),10)
-SEARCH = $(CPSDIFF) search --scenario $(SCENARIO) $(if $(WORKERS),--workers $(WORKERS)) --resume $(SEARCH_ARGS)
+SEARCH = $(CPSDIFF) search --scenario $(SCENARIO) $(REAL_ARGS) $(if $(WORKERS),--workers $(WORKERS)) --resume $(SEARCH_ARGS)
 # $(call REPORT,DBS,OUT): the report, once `cpsdiff report` exists (skipped with a note until then).
 REPORT = if $(CPSDIFF) report --help >/dev/null 2>&1; then $(CPSDIFF) report $(1) --out $(2); \
 	else echo "cpsdiff report is not available yet: no report in $(2)"; fi

@@ -269,8 +269,10 @@ def remove_when_stale(path: str, wait_s: float = 2.0) -> bool:
         try:
             s.connect(path)
             alive = True
-        except OSError:
+        except (ConnectionRefusedError, FileNotFoundError):
             alive = False
+        except OSError:
+            alive = True
         finally:
             s.close()
         if not alive:

@@ -437,6 +437,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--db", help="results store (SQLite); default results/<scenario>-<algorithm>.db")
     p.add_argument("--workers", type=int, help="paired runs in parallel (default: the scenario's search.workers, "
                                                "or half the cores)")
+    p.add_argument("--a", dest="spec_a", help="controller A SPEC instead of the scenario's (stored with the campaign)")
+    p.add_argument("--b", dest="spec_b", help="controller B SPEC instead of the scenario's (stored with the campaign)")
     p.add_argument("--resume", action="store_true", help="continue the campaign if it exists in --db")
     p.add_argument("--name", help="campaign name (default <scenario>-<algorithm>-seed<S>)")
     p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
@@ -520,7 +522,12 @@ class _LiveLine:
 
 
 def format_summary(s: CampaignSummary) -> str:
-    """The final table: campaign, statuses, and the best input with both runs' energy."""
+    """The final table: campaign, statuses, and the best input with both runs' energy.
+
+    Altitudes and holds show what each autopilot held where it differs from the generated input
+    (ArduCopter keeps whole centimetres and whole seconds).
+    """
+    from harness.codec import with_held
     from harness.model import Command
 
     lines = [f"campaign {s.name} ({s.algorithm}, seed {s.seed}) in {s.db}: {s.evaluations}/{s.iterations} evaluations"
@@ -539,10 +546,11 @@ def format_summary(s: CampaignSummary) -> str:
                  f"({ev.b.controller or 'b'})")
     rows = [("#", "command", "lat", "lon", "alt (m)", "hold (s)", "A mAh", "B mAh")]
     for i, it in enumerate(ev.input.mission.items):
-        hold = f"{it.param1:.2f}" if it.command in (Command.WAYPOINT, Command.LOITER_TIME) else ""
+        hold = with_held(ev, i, "param1") if it.command in (Command.WAYPOINT, Command.LOITER_TIME) else ""
         am = f"{ev.a.per_item_mah[i]:.1f}" if i < len(ev.a.per_item_mah) else ""
         bm = f"{ev.b.per_item_mah[i]:.1f}" if i < len(ev.b.per_item_mah) else ""
-        rows.append((str(i), it.name, f"{it.lat_deg:.7f}", f"{it.lon_deg:.7f}", f"{it.alt_m:.2f}", hold, am, bm))
+        alt = with_held(ev, i, "alt_m") if it.command != Command.LAND else f"{it.alt_m:.2f}"
+        rows.append((str(i), it.name, f"{it.lat_deg:.7f}", f"{it.lon_deg:.7f}", alt, hold, am, bm))
     widths = [max(len(r[c]) for r in rows) for c in range(len(rows[0]))]
     for r in rows:
         lines.append("  " + "  ".join(v.ljust(w) if c in (1,) else v.rjust(w) for c, (v, w) in enumerate(zip(r, widths))))
@@ -563,7 +571,8 @@ def cli_main(args: argparse.Namespace) -> int:
     from harness import search
     from harness.config import load_scenario
 
-    scenario = load_scenario(args.scenario)
+    override = {k: v for k, v in (("a", getattr(args, "spec_a", None)), ("b", getattr(args, "spec_b", None))) if v}
+    scenario = load_scenario(args.scenario, override or None)
     if scenario.space is None:
         raise InputError.at(args.scenario, "space", "missing: cpsdiff search needs an input space (see docs/scenarios.md)")
     algorithm = args.algorithm or scenario.search.algorithm

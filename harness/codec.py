@@ -72,3 +72,29 @@ def evaluation_from_dict(d: dict[str, Any]) -> Evaluation:
     """Inverse of evaluation_to_dict (the stored diff is ignored: it is recomputed from a and b)."""
     return Evaluation(input_from_dict(d["input"]), RunResult.from_dict(d["a"]), RunResult.from_dict(d["b"]),
                       seed=int(d.get("seed", 0)), wall_s=float(d.get("wall_s", 0.0)))
+
+
+def held_item(run: RunResult, index: int) -> MissionItem | None:
+    """Mission item `index` as that run's autopilot held and flew it (None when the run recorded none)."""
+    items = run.held_items
+    if not 0 <= index < len(items):
+        return None
+    return item_from_dict(items[index])
+
+
+def with_held(ev: Evaluation, index: int, field: str, digits: int = 2) -> str:
+    """A sent item's `field` (alt_m or param1) as text, plus what each side held when it shows otherwise.
+
+    E.g. ``2.70 (A 2.00)``: ArduCopter flew the 2.7 s hold as 2 s. Differences below the printed
+    precision are not shown.
+    """
+    sent = getattr(ev.input.mission.items[index], field)
+    text = f"{sent:.{digits}f}"
+    notes = []
+    for label, run in (("A", ev.a), ("B", ev.b)):
+        h = held_item(run, index)
+        if h is not None:
+            got = f"{getattr(h, field):.{digits}f}"
+            if got != text:
+                notes.append(f"{label} {got}")
+    return text + (f" ({', '.join(notes)})" if notes else "")

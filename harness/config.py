@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import types
 import typing
 from dataclasses import dataclass, field
@@ -826,14 +827,48 @@ def load_scenario_text(text: str, source: str = "<scenario>") -> Scenario:
     return scenario_from_dict(data, source, text)
 
 
-def load_scenario(path: str | PathLike[str]) -> Scenario:
-    """Read and validate a scenario YAML file."""
+def load_scenario(path: str | PathLike[str], controllers: dict[str, str] | None = None) -> Scenario:
+    """Read and validate a scenario YAML file.
+
+    `controllers` ({"a": SPEC, "b": SPEC}, either may be missing) replaces the file's controllers
+    before validation, and the scenario's text (stored with a campaign, so that --resume and
+    confirmation fly the same programs) says so: `cpsdiff search --a/--b`.
+    """
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError.at(path, "", f"cannot read scenario: {exc.__class__.__name__}: {exc}") from None
+    if controllers:
+        text = with_controllers(text, controllers, str(path))
     return load_scenario_text(text, str(path))
+
+
+def absolute_spec(text: str) -> str:
+    """A SPEC with its target path made absolute (a stored campaign must not depend on the folder it ran in)."""
+    body, sep, query = text.partition("?")
+    kind, colon, target = body.partition(":")
+    if colon and kind != "builtin" and target:
+        target = os.path.abspath(os.path.expanduser(target))
+    return f"{kind}{colon}{target}{sep}{query}"
+
+
+def with_controllers(text: str, controllers: dict[str, str], source: str = "<scenario>") -> str:
+    """Scenario YAML text whose `controllers` section is replaced by the given SPECs (absolute paths)."""
+    try:
+        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+    except yaml.YAMLError:
+        return text                      # load_scenario_text reports the syntax error with its line
+    if not isinstance(data, dict):
+        return text
+    section = data.get("controllers")
+    section = dict(section) if isinstance(section, dict) else {}
+    for side in ("a", "b"):
+        if controllers.get(side):
+            section[side] = absolute_spec(controllers[side])
+    data["controllers"] = section
+    head = f"# {Path(source).name} with controllers given on the command line\n"
+    return head + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=110)
 
 
 def field_paths(tp: Any = Scenario, prefix: str = "") -> list[str]:

@@ -107,7 +107,11 @@ def _pair_status(ev: Evaluation) -> str:
 
 
 def findings(store, campaign_id: int) -> list[Finding]:
-    """The stored confirmations of a campaign, one Finding per re-flown evaluation (largest original Diff first)."""
+    """The stored confirmations of a campaign, one Finding per re-flown evaluation, ranked by re-flown mean.
+
+    The search's own Diff of a real autopilot is one noisy flight, picked by the maximum: a finding
+    ranks by the mean of its re-flights (its search Diff only while it has none ok).
+    """
     camp = store.campaign(int(campaign_id))
     by_idx: dict[int, Finding] = {}
     for sc in store.confirmations(camp.id):
@@ -117,8 +121,10 @@ def findings(store, campaign_id: int) -> list[Finding]:
             f = by_idx[sc.idx] = Finding(camp.id, camp.name, camp.algorithm, sc.idx, None if se is None else se.diff)
         f.diffs.append(sc.diff)
         f.statuses.append(_pair_status(sc.evaluation))
-    return sorted(by_idx.values(), key=lambda f: (-(f.original_diff if f.original_diff is not None else -math.inf),
-                                                   f.idx))
+    def rank(f: Finding) -> float:
+        x = f.mean if f.mean is not None else f.original_diff
+        return x if x is not None else -math.inf
+    return sorted(by_idx.values(), key=lambda f: (-rank(f), f.idx))
 
 
 def scenario_of(camp, where: str):

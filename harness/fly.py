@@ -24,6 +24,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, help="sensor-noise seed (default: the scenario's)")
     p.add_argument("--speedup", type=float, default=0.0, help="pace the autopilots at X times real time")
     p.add_argument("--out", help="log folder (default runs/fly-<time>)")
+    p.add_argument("--repeats", type=int, default=1, metavar="R",
+                   help="fly the same input R times (folders OUT/1..R) and report each figure's mean and spread: "
+                        "a real autopilot is not bit-reproducible")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.add_argument("--viz", nargs="+", metavar=("MODE", "FILE"),
                    help="Rerun view: live (spawn the viewer) | serve [KEEP_S] (gRPC + web viewer; keep serving "
@@ -81,6 +84,11 @@ def run(args: argparse.Namespace) -> int:
     spec_a = parse_spec(args.spec_a or scenario.controllers.a, "--a" if args.spec_a else f"{scenario.source}: controllers.a")
     spec_b = parse_spec(args.spec_b or scenario.controllers.b, "--b" if args.spec_b else f"{scenario.source}: controllers.b")
     out = args.out or os.path.join("runs", time.strftime("fly-%Y%m%d-%H%M%S"))
+    repeats = int(getattr(args, "repeats", 1) or 1)
+    if repeats < 1:
+        raise InputError(f"--repeats: must be at least 1, got {repeats}")
+    if repeats > 1 and args.viz:
+        raise InputError("--repeats: one flight at a time with --viz")
     opts = RunOptions(budgets=scenario.budgets.to_watchdog(inp.mission, scenario.home), energy=scenario.energy,
                       fence=scenario.fence.to_watchdog(), seed=scenario.seed if args.seed is None else args.seed,
                       speedup=args.speedup)
@@ -89,6 +97,22 @@ def run(args: argparse.Namespace) -> int:
         from harness.viz import open_viz
         viz = open_viz(args.viz, scenario, inp, spec_a.label, spec_b.label)
     listeners = viz.listeners() if viz else (None, None)
+    if repeats > 1:
+        evs = []
+        for r in range(repeats):
+            ev, _fa, _fb = fly_pair(inp, scenario.home, spec_a, spec_b, opts, os.path.join(out, str(r + 1)))
+            evs.append(ev)
+            if not args.json:
+                print(format_table(ev, f"{name} (flight {r + 1}/{repeats})", os.path.join(out, str(r + 1))))
+        spread = repeat_summary(evs)
+        if args.json:
+            d = evaluation_json(evs[0], out)
+            d["repeats"] = [evaluation_json(e, os.path.join(out, str(i + 1))) for i, e in enumerate(evs)]
+            d.update(spread)
+            print(json.dumps(d))
+        else:
+            print(format_spread(spread, repeats))
+        return 1 if any(Status.ERROR in (e.a.status, e.b.status) for e in evs) else 0
     try:
         ev, fa, fb = fly_pair(inp, scenario.home, spec_a, spec_b, opts, out, listeners=listeners)
         if viz:
@@ -105,13 +129,53 @@ def run(args: argparse.Namespace) -> int:
     return 1 if Status.ERROR in (ev.a.status, ev.b.status) else 0
 
 
+def _stats(values: list[float]) -> dict[str, float | None]:
+    import statistics
+    if not values:
+        return {"mean": None, "std": None, "min": None, "max": None, "n": 0}
+    return {"mean": statistics.fmean(values), "std": statistics.stdev(values) if len(values) > 1 else 0.0,
+            "min": min(values), "max": max(values), "n": len(values)}
+
+
+def repeat_summary(evs: list[Evaluation]) -> dict:
+    """Mean, sample standard deviation, min and max over repeated flights of one input.
+
+    Keys: diff_mean, diff_std, diff_min, diff_max, diff_n (the flights where both ran ok) and per
+    side (a, b) the same for consumed_mah and flight_time_s, e.g. a_consumed_mah_std.
+    """
+    out: dict = {}
+    for k, v in _stats([e.diff for e in evs if e.diff is not None]).items():
+        out[f"diff_{k}"] = v
+    for side in ("a", "b"):
+        runs = [getattr(e, side) for e in evs if getattr(e, side).status is Status.OK]
+        for fig in ("consumed_mah", "flight_time_s"):
+            for k, v in _stats([getattr(r, fig) for r in runs]).items():
+                out[f"{side}_{fig}_{k}"] = v
+    return out
+
+
+def format_spread(s: dict, repeats: int) -> str:
+    """The spread of repeated flights, one line per figure."""
+    def line(label: str, key: str, scale: float = 1.0, unit: str = "") -> str:
+        if s.get(f"{key}_mean") is None:
+            return f"  {label}: no flight ended ok"
+        return (f"  {label}: {s[f'{key}_mean'] * scale:.2f}{unit} +- {s[f'{key}_std'] * scale:.2f}{unit} "
+                f"(min {s[f'{key}_min'] * scale:.2f}, max {s[f'{key}_max'] * scale:.2f}, {s[f'{key}_n']} ok)")
+    return "\n".join([f"over {repeats} flights (mean +- sample standard deviation):",
+                      line("Diff", "diff", 100.0, " %"),
+                      line("A consumed", "a_consumed_mah", unit=" mAh"), line("B consumed", "b_consumed_mah", unit=" mAh"),
+                      line("A flight time", "a_flight_time_s", unit=" s"),
+                      line("B flight time", "b_flight_time_s", unit=" s")])
+
+
 def evaluation_json(ev: Evaluation, logs: str) -> dict:
     """The machine-readable summary of one paired run (keys documented in the README)."""
     def side(r):
         return {"controller": r.controller, "status": r.status.value, "reason": r.reason,
                 "consumed_mah": r.consumed_mah, "pack_pct": r.pack_pct, "flight_time_s": r.flight_time_s,
                 "distance_m": r.distance_m, "mean_current_a": r.mean_current_a, "peak_current_a": r.peak_current_a,
-                "per_item_mah": r.per_item_mah, "sample_gaps": r.sample_gaps, "wall_s": r.wall_s}
+                "per_item_mah": r.per_item_mah, "sample_gaps": r.sample_gaps, "wall_s": r.wall_s,
+                "held_items": r.held_items}
     return {"a": side(ev.a), "b": side(ev.b), "diff": ev.diff, "wall_s": ev.wall_s, "logs": os.path.abspath(logs)}
 
 

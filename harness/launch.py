@@ -390,8 +390,10 @@ def socket_alive(path: str) -> bool:
     try:
         s.connect(path)
         return True
+    except (ConnectionRefusedError, FileNotFoundError):
+        return False             # nobody listens: stale
     except OSError:
-        return False
+        return True              # a busy listener (full backlog, timeout) is still a listener
     finally:
         s.close()
 

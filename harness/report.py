@@ -35,6 +35,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from harness.codec import with_held
 from harness.errors import InputError
 from harness.model import Command, Home, Mission
 
@@ -694,12 +695,16 @@ class ReportResult:
 def _mission_rows(ev, mission: Mission) -> list[list[str]]:
     rows = []
     a, b = ev.a.per_item_mah, ev.b.per_item_mah
+    held = mission is ev.input.mission or mission.items == ev.input.mission.items
     for i, it in enumerate(mission.items):
-        hold = f"{it.param1:.2f}" if it.command in (Command.WAYPOINT, Command.LOITER_TIME) else ""
+        hold = ""
+        if it.command in (Command.WAYPOINT, Command.LOITER_TIME):
+            hold = with_held(ev, i, "param1") if held else f"{it.param1:.2f}"
+        alt = with_held(ev, i, "alt_m") if held and it.command != Command.LAND else f"{it.alt_m:.2f}"
         am = a[i] if i < len(a) else None
         bm = b[i] if i < len(b) else None
         diff = "" if am is None or bm is None else f"{bm - am:+.1f}"
-        rows.append([str(i), it.name, f"{it.lat_deg:.7f}", f"{it.lon_deg:.7f}", f"{it.alt_m:.2f}", hold,
+        rows.append([str(i), it.name, f"{it.lat_deg:.7f}", f"{it.lon_deg:.7f}", alt, hold,
                      "" if am is None else f"{am:.1f}", "" if bm is None else f"{bm:.1f}", diff])
     n = len(mission.items)
     for i in range(n, max(len(a), len(b))):
@@ -823,6 +828,10 @@ def write_report(dbs: Sequence[str | Path], out: str | Path, *, at: Sequence[int
             doc.p(f"The largest Diff the search saw was {_pct(top_raw[0])} ({top_raw[1].label}, "
                   f"`{top_raw[1].eval_id(top_raw[1].best.idx)}`); the finding above is the best *confirmed* one.")
         doc.table(_ITEM_HEADER, _mission_rows(ev, ev.input.mission), right=_ITEM_RIGHT)
+        if ev.a.held_items or ev.b.held_items:
+            doc.p("Altitudes and holds are the generated input; \"(A x)\" is what autopilot A held and flew "
+                  "where that differs (read back after the upload: ArduCopter keeps whole centimetres and whole "
+                  "seconds, so a 2.7 s hold is flown as 2 s, and that is part of the difference).")
         doc.img(FIGURES[3], "Motor PWM of both autopilots, battery current and charge consumed over time "
                             "for the finding (Figs. 4-5)")
 

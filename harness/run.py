@@ -115,21 +115,34 @@ def fly_pair(inp: Input, home: Home, a: ControllerSpec, b: ControllerSpec, opts:
     t0 = time.monotonic()
     ia, ib = pool.take(), pool.take()
 
+    done = {"a": threading.Event(), "b": threading.Event()}
+
     def worker(side: str, spec: ControllerSpec, instance: int, listener) -> None:
-        flights[side] = fly_one(spec, inp, home, opts, os.path.join(log_dir, side), instance, stop, listener)
+        try:
+            flights[side] = fly_one(spec, inp, home, opts, os.path.join(log_dir, side), instance, stop, listener)
+        finally:
+            done[side].set()
 
     threads = [threading.Thread(target=worker, args=("a", a, ia, listeners[0]), daemon=True),
                threading.Thread(target=worker, args=("b", b, ib, listeners[1]), daemon=True)]
     for t in threads:
         t.start()
+    # Waiting on Events, not Thread.join: a KeyboardInterrupt (Ctrl-C, or SIGTERM turned into one)
+    # inside join() can mark a thread that is still running as finished (CPython bpo-45274), and the
+    # process would then exit before the flights have stopped their autopilots.
     try:
-        for t in threads:
-            while t.is_alive():
-                t.join(0.2)
+        for e in done.values():
+            while not e.wait(0.2):
+                pass
     except BaseException:
         stop.set()                       # each fly_one stops its processes in its finally
-        for t in threads:
-            t.join(30.0)
+        deadline = time.monotonic() + 30.0
+        for e in done.values():
+            while not e.is_set() and time.monotonic() < deadline:
+                try:
+                    e.wait(0.2)
+                except KeyboardInterrupt:
+                    continue
         raise
     ev = Evaluation(inp, flights["a"].result, flights["b"].result, seed=opts.seed,
                     wall_s=time.monotonic() - t0)

@@ -92,3 +92,47 @@ def sitl_processes(under: str | None = None, instances: range | None = None) -> 
                 continue
         pids.append(int(d))
     return pids
+
+
+# ---------------------------------------------------------------------- the real autopilots
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SHARED = os.path.join(os.path.dirname(REPO), "shared", "autopilots")
+ENABLE_HINT = ("set CPSDIFF_ARDUCOPTER=/path/to/arducopter and CPSDIFF_PX4=/path/to/px4_sitl_default "
+               "(or put the builds in ../shared/autopilots) to fly the real autopilots")
+
+
+def real_autopilot(kind: str) -> str | None:
+    """The real binary a test flies for `kind` ('arducopter' or 'px4'), or None.
+
+    From CPSDIFF_ARDUCOPTER / CPSDIFF_PX4, else the shared builds next to the repository
+    (../shared/autopilots/arducopter-master, ../shared/autopilots/px4-main) when they exist.
+    """
+    env = os.environ.get("CPSDIFF_ARDUCOPTER" if kind == "arducopter" else "CPSDIFF_PX4", "")
+    if env:
+        return env
+    default = os.path.join(SHARED, "arducopter-master" if kind == "arducopter" else "px4-main")
+    probe = os.path.join(default, "bin", "arducopter" if kind == "arducopter" else "px4")
+    return default if os.path.isfile(probe) and os.access(probe, os.X_OK) else None
+
+
+def real_processes(marker: str) -> list[int]:
+    """PIDs (zombies excluded) of arducopter / px4 / bridge processes whose command line or working
+    directory contains `marker` (a test's own log folder), so a test sees only what it started."""
+    pids = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/cmdline", "rb") as f:
+                cmd = f.read().replace(b"\0", b" ")
+            with open(f"/proc/{d}/stat", "rb") as f:
+                state = f.read().rsplit(b")", 1)[1].split()[0]
+            cwd = os.readlink(f"/proc/{d}/cwd")
+        except OSError:
+            continue
+        if state == b"Z":
+            continue
+        if marker.encode() in cmd or cwd.startswith(marker):
+            if any(k in cmd for k in (b"arducopter", b"px4", b"aircraft.bridge", b"-m sitl")):
+                pids.append(int(d))
+    return pids

@@ -1,79 +1,284 @@
-"""Real SITL binaries through the physics bridge: a paired smoke mission against a built-in.
+"""Real ArduCopter and PX4 SITL binaries: real against real, through the bridges and the clock gate.
 
-Runs only when the binaries are given (they are built outside this repository, see
-docs/real-autopilots.md):
+The binaries come from CPSDIFF_ARDUCOPTER / CPSDIFF_PX4, else from the shared builds next to the
+repository (../shared/autopilots, see its README), so CI flies them on every change; without
+either, these tests skip with one line saying how to enable them. A real run is not
+bit-reproducible, so they assert statuses, bands and spreads, never exact figures.
 
-    CPSDIFF_ARDUCOPTER=/path/to/ardupilot/build/sitl/bin/arducopter
-    CPSDIFF_PX4=/path/to/PX4-Autopilot/build/px4_sitl_default
-
-and skips cleanly otherwise.
+* smoke (3 flights) and Fig. 3's horizontal mission, real ArduCopter against real PX4: both ok; the
+  flight time is the span from the first armed to the disarmed HEARTBEAT on the vehicle clock, the
+  mean current is consistent with it, and the Diff's spread over the flights is reported;
+* both families read a mission back as they store it (ArduCopter: whole centimetres, whole seconds),
+  the built-in ArduCopter-like too;
+* a 12-evaluation random campaign on the paper's input space, real against real, two workers (two
+  PX4s at once, at instances other than 0): 12 stored, no `error`, every mission stored as held;
+* SIGKILL of the harness in the middle of a real campaign: nothing left behind, --resume completes it;
+* launchers and SPEC checks without running anything.
 """
 from __future__ import annotations
 
+import json
 import os
-from dataclasses import replace
+import shutil
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import pytest
 
 from harness.config import load_scenario
+from harness.dialect import ARDUPILOT, PX4 as PX4_DIALECT
+from harness.errors import InputError
 from harness.launch import InstancePool, parse_spec
-from harness.model import Input, Status
-from harness.run import RunOptions, fly_pair
+from harness.model import Command, Input, MissionItem, Status
+from tests.support import ENABLE_HINT, REPO, real_autopilot, real_processes
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-SMOKE = load_scenario(os.path.join(ROOT, "scenarios", "smoke.yaml"))
-POOL = InstancePool(start=240, count=16)      # ArduCopter SITL instances must be < 256
-ARDUCOPTER = os.environ.get("CPSDIFF_ARDUCOPTER", "")
-PX4 = os.environ.get("CPSDIFF_PX4", "")
-
-
-def _options() -> RunOptions:
-    mission = SMOKE.mission("smoke")
-    b = SMOKE.budgets.to_watchdog(mission, SMOKE.home)
-    # a real binary boots, aligns its EKF and waits for GPS before it can arm: more set-up time
-    budgets = replace(b, wall_time_s=max(b.wall_time_s, 240.0), setup_s=120.0)
-    return RunOptions(budgets=budgets, energy=SMOKE.energy, fence=SMOKE.fence.to_watchdog(), seed=SMOKE.seed)
+SMOKE = load_scenario(os.path.join(REPO, "scenarios", "smoke.yaml"))
+FIG3 = os.path.join(REPO, "scenarios", "fig3.yaml")
+ARDUCOPTER = real_autopilot("arducopter")
+PX4 = real_autopilot("px4")
+CPSDIFF = [sys.executable, "-m", "harness.cli"]
+need_both = pytest.mark.skipif(not (ARDUCOPTER and PX4), reason=ENABLE_HINT)
+need_ac = pytest.mark.skipif(not ARDUCOPTER, reason=ENABLE_HINT)
 
 
-def _fly(real: str, builtin: str, tmp_path):
-    mission = SMOKE.mission("smoke")
-    ev, fa, fb = fly_pair(Input(mission), SMOKE.home, parse_spec(real, "real"), parse_spec(builtin, "builtin"),
-                          _options(), str(tmp_path), POOL)
-    print(f"\n{real}: {ev.a.status.value} {ev.a.consumed_mah:.1f} mAh in {ev.a.flight_time_s:.1f} s "
-          f"({ev.a.distance_m:.0f} m, wall {ev.a.wall_s:.1f} s) {ev.a.reason}")
-    print(f"{builtin}: {ev.b.status.value} {ev.b.consumed_mah:.1f} mAh in {ev.b.flight_time_s:.1f} s "
-          f"({ev.b.distance_m:.0f} m)")
-    for r in (ev.a, ev.b):
-        assert r.status is Status.OK, (r.controller, r.status, r.reason)
-        assert r.samples > 10 and r.sample_gaps == 0
-        # take off to 10 m, 30 m north, land: tens of seconds at an IRIS+'s 20-35 A
-        assert 10.0 < r.flight_time_s < 200.0, r.flight_time_s
-        assert 15.0 < r.mean_current_a < 40.0, r.mean_current_a
-        assert r.distance_m == pytest.approx(50.0, abs=25.0)
-    assert ev.diff is not None
-    return ev
+def _cli(*args: str, timeout: float = 900.0, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run([*CPSDIFF, *args], cwd=REPO, capture_output=True, text=True, timeout=timeout, **kw)
 
 
-@pytest.mark.skipif(not ARDUCOPTER, reason="set CPSDIFF_ARDUCOPTER=/path/to/arducopter to fly a real ArduCopter")
-def test_real_arducopter_vs_builtin_px4(tmp_path):
-    _fly(f"arducopter:{ARDUCOPTER}", "builtin:px4", tmp_path)
+def _heartbeat_span(tlog: str) -> tuple[float, float]:
+    """(armed, disarmed) times on the vehicle clock: the latest SERVO_OUTPUT_RAW time before the first
+    armed HEARTBEAT and before the disarmed one after it (how a ground station reading the log sees it)."""
+    from pymavlink import mavutil
+
+    m = mavutil.mavlink_connection(tlog, dialect="ardupilotmega")
+    clock, armed_at, disarmed_at, armed = 0.0, None, None, False
+    while True:
+        msg = m.recv_match()
+        if msg is None:
+            break
+        if msg.get_srcSystem() == 255:
+            continue
+        t = msg.get_type()
+        if t == "SERVO_OUTPUT_RAW":
+            clock = max(clock, msg.time_usec / 1e6)
+        elif t == "HEARTBEAT" and msg.get_srcComponent() == 1:
+            now = bool(msg.base_mode & 128)
+            if now and not armed and armed_at is None:
+                armed_at = clock
+            if armed and not now and armed_at is not None and disarmed_at is None:
+                disarmed_at = clock
+            armed = now
+    assert armed_at is not None and disarmed_at is not None, f"{tlog}: no armed .. disarmed HEARTBEATs"
+    return armed_at, disarmed_at
 
 
-@pytest.mark.skipif(not PX4, reason="set CPSDIFF_PX4=/path/to/px4_sitl_default to fly a real PX4")
-def test_real_px4_vs_builtin_arducopter(tmp_path):
-    _fly(f"px4:{PX4}", "builtin:arducopter", tmp_path)
+def _check_run(side: dict, tlog: str) -> None:
+    assert side["status"] == "ok", (side["controller"], side["status"], side["reason"])
+    armed, disarmed = _heartbeat_span(tlog)
+    # the window opens at the accepted arm command or the armed HEARTBEAT (1 Hz), closes at the
+    # disarm HEARTBEAT: within one HEARTBEAT period plus one SERVO_OUTPUT_RAW period of the span
+    assert side["flight_time_s"] == pytest.approx(disarmed - armed, abs=1.05), (side["flight_time_s"], armed, disarmed)
+    assert side["mean_current_a"] == pytest.approx(side["consumed_mah"] * 3.6 / side["flight_time_s"], rel=1e-6)
+    assert 15.0 < side["mean_current_a"] < 40.0, side["mean_current_a"]      # an IRIS+ flying, not idling
+    assert side["sample_gaps"] == 0
 
 
-# ---------------------------------------------------------------------- launchers, without the binaries
+@need_both
+def test_real_arducopter_against_real_px4_smoke_three_flights(tmp_path):
+    out = tmp_path / "smoke"
+    r = _cli("fly", "--scenario", "scenarios/smoke.yaml", "--a", f"arducopter:{ARDUCOPTER}", "--b", f"px4:{PX4}",
+             "--repeats", "3", "--out", str(out), "--json")
+    assert r.returncode == 0, r.stderr[-3000:]
+    d = json.loads(r.stdout)
+    assert len(d["repeats"]) == 3
+    for i, run in enumerate(d["repeats"], 1):
+        _check_run(run["a"], str(out / str(i) / "a" / "flight.tlog"))
+        _check_run(run["b"], str(out / str(i) / "b" / "flight.tlog"))
+        assert 8.0 < run["a"]["flight_time_s"] < 120.0 and 8.0 < run["b"]["flight_time_s"] < 120.0
+        assert run["diff"] is not None and run["diff"] > 0.0
+    assert d["diff_n"] == 3 and d["diff_std"] is not None
+    # ArduCopter draws more on this mission (slower landing), by 10 to 60 % (measured 22-33 %)
+    assert 0.10 < d["diff_mean"] < 0.60, d["diff_mean"]
+    assert d["diff_std"] < 0.10, d["diff_std"]
+    print(f"\nsmoke, real ArduCopter vs real PX4, 3 flights: Diff {d['diff_mean'] * 100:.2f} % "
+          f"+- {d['diff_std'] * 100:.2f} points; A {d['a_consumed_mah_mean']:.1f} +- {d['a_consumed_mah_std']:.1f} mAh, "
+          f"B {d['b_consumed_mah_mean']:.1f} +- {d['b_consumed_mah_std']:.1f} mAh")
+
+
+@need_both
+def test_real_arducopter_against_real_px4_fig3_horizontal(tmp_path):
+    out = tmp_path / "horizontal"
+    r = _cli("fly", "--scenario", FIG3, "--mission", "horizontal", "--a", f"arducopter:{ARDUCOPTER}",
+             "--b", f"px4:{PX4}", "--out", str(out), "--json")
+    assert r.returncode == 0, r.stderr[-3000:]
+    d = json.loads(r.stdout)
+    _check_run(d["a"], str(out / "a" / "flight.tlog"))
+    _check_run(d["b"], str(out / "b" / "flight.tlog"))
+    # a kilometre of waypoints: minutes of flight and a good share of the pack on both
+    for side in (d["a"], d["b"]):
+        assert 100.0 < side["flight_time_s"] < 400.0 and 600.0 < side["consumed_mah"] < 2600.0, side
+        assert side["distance_m"] > 500.0
+    assert d["diff"] is not None and 0.05 < d["diff"] < 1.0, d["diff"]
+
+
+# ---------------------------------------------------------------------- mission storage
+QUANTISED = (MissionItem(Command.TAKEOFF, alt_m=9.67747),
+             MissionItem(Command.WAYPOINT, 40.42225, -86.93215, 10.005, param1=2.7),
+             MissionItem(Command.LOITER_TIME, 40.42222, -86.93218, 7.123456, param1=3.99999),
+             MissionItem(Command.WAYPOINT, 40.42223, -86.93222, 0.29, param1=0.4),
+             MissionItem(Command.LAND))
+
+
+def _read_back(spec_text: str, tmp_path, instance: int) -> list[MissionItem]:
+    from harness.gcs import GroundStation
+    from harness.launch import launch
+    from harness.link import Link
+
+    spec = parse_spec(spec_text)
+    link = Link()
+    launched = launch(spec, instance, link.address[1], 0, SMOKE.home, None, str(tmp_path / "log"))
+    try:
+        g = GroundStation(link, clock=launched.clock, events=launched.events)
+        g.connect(60.0)
+        g.request_streams()
+        g.wait_ready()
+        g.upload(QUANTISED, SMOKE.home)
+        return list(g.verify(QUANTISED, SMOKE.home))
+    finally:
+        launched.stop()
+        link.close()
+
+
+@pytest.mark.parametrize("which", ["builtin", "real"])
+def test_arducopter_reads_back_whole_centimetres_and_whole_seconds(which, tmp_path):
+    if which == "real" and not ARDUCOPTER:
+        pytest.skip(ENABLE_HINT)
+    spec = "builtin:arducopter" if which == "builtin" else f"arducopter:{ARDUCOPTER}"
+    held = _read_back(spec, tmp_path, 230 if which == "builtin" else 231)
+    assert [it.command for it in held] == [it.command for it in QUANTISED]
+    alts = [it.alt_m for it in held]
+    # truncated, as ArduCopter keeps them: 9.67747 -> 9.67, 10.005 -> 10.00, 7.123456 -> 7.12, 0.29 -> 0.29
+    assert alts[:4] == pytest.approx([9.67, 10.0, 7.12, 0.29], abs=1e-6)
+    assert [it.param1 for it in held[1:4]] == [2.0, 3.0, 0.0]                 # whole seconds, truncated
+    assert held == [ARDUPILOT.held(it) for it in QUANTISED] or all(
+        abs(h.alt_m - ARDUPILOT.held(q).alt_m) < 1e-9 and h.param1 == ARDUPILOT.held(q).param1
+        for h, q in zip(held, QUANTISED))
+
+
+def test_px4_builtin_keeps_single_precision(tmp_path):
+    held = _read_back("builtin:px4", tmp_path, 232)
+    assert [it.alt_m for it in held[:4]] == pytest.approx([9.67747, 10.005, 7.123456, 0.29], abs=1e-6)
+    assert [it.param1 for it in held[1:4]] == pytest.approx([2.7, 3.99999, 0.4], abs=1e-6)
+    assert all(abs(h.alt_m - PX4_DIALECT.held(q).alt_m) < 1e-9 for h, q in zip(held, QUANTISED))
+
+
+# ---------------------------------------------------------------------- a real campaign
+def _stored(db: Path) -> list:
+    """Every stored evaluation of the store's campaigns (StoredEvaluation, idx order)."""
+    from harness.store import Store
+
+    with Store(db) as store:
+        rows = [se for c in store.campaigns() for se in store.evaluations(c.id)]
+        for se in rows:
+            se.evaluation.b.log_dir = str(store.log_dir(se, "b") or se.evaluation.b.log_dir)
+        return rows
+
+
+@need_both
+def test_real_campaign_paper_space_two_workers(tmp_path):
+    db = tmp_path / "real.db"
+    r = _cli("search", "--scenario", "scenarios/paper-real.yaml", "--a", f"arducopter:{ARDUCOPTER}",
+             "--b", f"px4:{PX4}", "--algorithm", "random", "--iterations", "12", "--seed", "1",
+             "--db", str(db), "--workers", "2", "--no-confirm", "--json", timeout=1800.0)
+    assert r.returncode == 0, r.stderr[-3000:]
+    rows = _stored(db)
+    assert [se.idx for se in rows] == list(range(12))
+    statuses = [(se.status_a, se.status_b) for se in rows]
+    assert "error" not in {s for pair in statuses for s in pair}, [(se.evaluation.a.reason, se.evaluation.b.reason)
+                                                                   for se in rows]
+    assert sum(s == ("ok", "ok") for s in statuses) >= 10, statuses
+    instances = set()
+    for se in rows:
+        ev = se.evaluation
+        sent = ev.input.mission.items
+        for run, dialect, arducopter in ((ev.a, ARDUPILOT, True), (ev.b, PX4_DIALECT, False)):
+            if run.status is not Status.OK:
+                continue
+            held = [MissionItem(**it) for it in run.held_items]
+            assert len(held) == len(sent)
+            for h, s in zip(held, sent):
+                want = dialect.held(s)
+                assert h.command == s.command and abs(h.alt_m - want.alt_m) < 1e-6 and abs(h.param1 - want.param1) < 1e-6
+                if arducopter:                                     # whole centimetres, whole seconds
+                    assert abs(round(h.alt_m * 100) - h.alt_m * 100) < 1e-3
+                    if h.command in (Command.WAYPOINT, Command.LOITER_TIME):
+                        assert h.param1 == int(h.param1)
+        px4_log = Path(ev.b.log_dir) / "px4.stdout.log"
+        if px4_log.exists():
+            first = px4_log.read_text(errors="replace").splitlines()[0]     # "INFO  [px4] instance: N"
+            instances.add(int(first.rsplit(":", 1)[1]))
+    # two workers: two PX4 instances at once, neither of them instance 0 (system id instance + 1)
+    assert len(instances) >= 2 and 0 not in instances, instances
+
+
+@need_both
+def test_sigkill_of_a_real_campaign_leaves_nothing_and_resume_completes(tmp_path):
+    db = tmp_path / "kill.db"
+    args = ["search", "--scenario", "scenarios/paper-real.yaml", "--a", f"arducopter:{ARDUCOPTER}",
+            "--b", f"px4:{PX4}", "--algorithm", "random", "--iterations", "3", "--seed", "5", "--db", str(db),
+            "--workers", "1", "--no-confirm", "--instance-base", "60"]
+    env = dict(os.environ)
+    proc = subprocess.Popen([*CPSDIFF, *args], cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            env=env, start_new_session=True)
+    runs = str(db) + ".runs"
+    deadline = time.monotonic() + 600.0
+    # kill it in the middle of its second evaluation: one stored, real processes running
+    while time.monotonic() < deadline:
+        if db.exists() and len(_stored_safe(db)) >= 1 and real_processes(runs):
+            break
+        time.sleep(0.5)
+    else:
+        proc.kill()
+        pytest.fail("the campaign never got to its second evaluation")
+    time.sleep(3.0)
+    assert real_processes(runs), "nothing was flying when the harness was killed"
+    socks_before = {p for p in os.listdir("/tmp") if p.startswith("px4-sock-")}
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(10.0)
+    t0 = time.monotonic()
+    while real_processes(runs) and time.monotonic() - t0 < 10.0:
+        time.sleep(0.2)
+    assert not real_processes(runs), f"left behind after 10 s: {real_processes(runs)}"
+    ours = {f"px4-sock-{i}" for i in range(60, 100)}
+    left = {p for p in os.listdir("/tmp") if p.startswith("px4-sock-")} & ours
+    assert not left, (left, socks_before)
+    r = _cli(*args, "--resume", "--json", timeout=900.0)
+    assert r.returncode == 0, r.stderr[-3000:]
+    rows = _stored(db)
+    assert [se.idx for se in rows] == [0, 1, 2]                  # none lost, none doubled
+    assert not real_processes(runs)
+
+
+def _stored_safe(db: Path) -> list:
+    try:
+        return _stored(db)
+    except (sqlite3.Error, InputError, OSError):
+        return []
+
+
+# ---------------------------------------------------------------------- launchers, without running them
 def _fake_exe(path) -> str:
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("#!/bin/sh\nexit 0\n")
+    shutil.copy("/bin/true", path)             # an executable program (the SPEC check wants one)
     path.chmod(0o755)
     return str(path)
 
 
 def test_arducopter_command_line(tmp_path):
-    from harness.errors import InputError
     from harness.launch import ARDUCOPTER_PARAMS, arducopter_command, arducopter_rate, launch
 
     exe = _fake_exe(tmp_path / "bin" / "arducopter")
@@ -96,34 +301,77 @@ def test_arducopter_command_line(tmp_path):
         assert line in text
     with pytest.raises(InputError, match="0..255"):
         launch(parse_spec(f"arducopter:{exe}"), 300, 45678, 0, SMOKE.home, None, str(tmp_path / "log"))
-    with pytest.raises(InputError, match="no such executable"):
+    with pytest.raises(InputError, match="no such executable|no such file"):
         parse_spec(f"arducopter:{tmp_path}/nothing")
     with pytest.raises(InputError, match="no such file"):
         parse_spec(f"arducopter:{exe}?params={tmp_path}/missing.parm")
 
 
-def test_px4_launcher_prepares_a_private_etc_and_fresh_rootfs(tmp_path):
+def test_specs_take_the_build_folder_or_the_binary_and_refuse_anything_else(tmp_path):
+    exe = _fake_exe(tmp_path / "ardupilot" / "build" / "sitl" / "bin" / "arducopter")
+    for target in (exe, tmp_path / "ardupilot", tmp_path / "ardupilot" / "build" / "sitl",
+                   tmp_path / "ardupilot" / "build" / "sitl" / "bin"):
+        assert parse_spec(f"arducopter:{target}").target == exe
+    script = tmp_path / "script.sh"
+    script.write_text("#!/bin/sh\nexit 0\n")
+    script.chmod(0o755)
+    bad = {f"arducopter:{tmp_path / 'nothing'}": "no such file",
+           f"arducopter:{tmp_path / 'empty'}": "a folder without an ArduCopter SITL binary",
+           f"arducopter:{script}": "not an executable program",
+           f"arducopter:{tmp_path}": "a folder without an ArduCopter SITL binary",
+           f"px4:{tmp_path}": "no PX4 SITL build there",
+           f"px4:{tmp_path / 'ardupilot'}": "no PX4 SITL build there"}
+    (tmp_path / "empty").mkdir()
+    build = tmp_path / "px4" / "build" / "px4_sitl_default"
+    _fake_exe(build / "bin" / "px4")
+    bad[f"px4:{build}"] = "no etc/init.d-posix/rcS"
+    for text, message in bad.items():
+        with pytest.raises(InputError, match=message) as e:
+            parse_spec(text, "--a")
+        assert "\n" not in str(e.value) and str(e.value).startswith("--a: ")
+    (build / "etc" / "init.d-posix" / "airframes").mkdir(parents=True)
+    (build / "etc" / "init.d-posix" / "rcS").write_text("#!/bin/sh\n")
+    with pytest.raises(InputError, match="no airframe 10016"):
+        parse_spec(f"px4:{build}")
+    (build / "etc" / "init.d-posix" / "airframes" / "10016_none_iris").write_text("#!/bin/sh\n")
+    for target in (build, build / "bin" / "px4", tmp_path / "px4"):
+        spec = parse_spec(f"px4:{target}")
+        from harness.launch import px4_build
+        assert px4_build(spec.target)[0] == str(build)
+    for text, message in ((f"px4:{build}?settle=-1", "settle"), (f"px4:{build}?gate=2", "gate"),
+                          ("builtin:px4?gate=0", "unknown option")):
+        with pytest.raises(InputError, match=message):
+            parse_spec(text)
+
+
+def test_px4_launcher_prepares_a_private_etc_bin_and_fresh_rootfs(tmp_path):
     from harness.launch import PX4_PARAMS, prepare_px4
 
     build = tmp_path / "px4_sitl_default"
     exe = _fake_exe(build / "bin" / "px4")
+    (build / "bin" / "px4-commander").write_text("px4")             # a link copied as its target's name
+    (build / "bin" / "px4-alias.sh").write_text("#!/bin/sh\n")
     posix = build / "etc" / "init.d-posix"
-    posix.mkdir(parents=True)
+    (posix / "airframes").mkdir(parents=True)
+    (posix / "airframes" / "10016_none_iris").write_text("#!/bin/sh\n")
+    (posix / "rcS").write_text("#!/bin/sh\n")
     (posix / "px4-rc.params").write_text("#!/bin/sh\n")
     (posix / "px4-rc.mavlink").write_text(
         "udp_gcs_port_local=$((18570+px4_instance))\n"
         "mavlink start -x -u $udp_gcs_port_local -r 4000000 -f $mavlink_network_interface_arg\n"
         "mavlink stream -r 50 -s ATTITUDE -u $udp_gcs_port_local\n")
+    os.chmod(posix / "px4-rc.params", 0o444)                            # a read-only build
     qgc = tmp_path / "my.params"
     qgc.write_text("# Onboard parameters\n1\t1\tMPC_XY_CRUISE\t8.0\t9\n")
-    for text in (f"px4:{build}", f"px4:{exe}"):
-        assert parse_spec(text).target in (str(build), exe)
     spec = parse_spec(f"px4:{build}?params={qgc}&MPC_Z_VEL_MAX_UP=2&rate=200")
     assert spec.option("rate") == "200"
     work = tmp_path / "run"
     work.mkdir()
     cmd, env = prepare_px4(spec, 3, 45679, str(work))
-    assert cmd == [exe, "-d", "-i", "3", "-w", str(work / "rootfs"), str(work / "etc")]
+    assert cmd == [str(work / "bin" / "px4"), "-d", "-i", "3", "-w", str(work / "rootfs"), str(work / "etc")]
+    assert os.path.realpath(work / "bin" / "px4") == os.path.realpath(exe)
+    assert os.readlink(work / "bin" / "px4-commander") == "px4"       # a real link again
+    assert os.path.realpath(work / "bin" / "px4-alias.sh") == str(build / "bin" / "px4-alias.sh")
     assert env["PX4_SYS_AUTOSTART"] == "10016" and env["PX4_SIM_MODEL"] == "none_iris"
     assert (work / "rootfs").is_dir() and not any((work / "rootfs").iterdir())
     params = (work / "etc" / "init.d-posix" / "px4-rc.params").read_text()
@@ -132,3 +380,25 @@ def test_px4_launcher_prepares_a_private_etc_and_fresh_rootfs(tmp_path):
     mav = (work / "etc" / "init.d-posix" / "px4-rc.mavlink").read_text().splitlines()
     assert mav[1].endswith("-o 45679") and mav[2].endswith("-u $udp_gcs_port_local")
     assert (build / "etc" / "init.d-posix" / "px4-rc.params").read_text() == "#!/bin/sh\n"   # build untouched
+
+
+def test_stale_px4_socket_is_removed_and_a_live_one_marks_the_instance_busy(tmp_path):
+    import socket as so
+
+    from harness.launch import instance_ports_free, px4_socket, remove_stale_socket, socket_alive
+
+    inst = 497
+    path = px4_socket(inst)
+    if os.path.exists(path):
+        os.unlink(path)
+    live = so.socket(so.AF_UNIX, so.SOCK_STREAM)
+    live.bind(path)
+    live.listen(1)
+    try:
+        assert socket_alive(path) and not remove_stale_socket(path)
+        assert not instance_ports_free(inst)
+    finally:
+        live.close()
+    assert os.path.exists(path) and not socket_alive(path)          # what a SIGKILLed PX4 leaves
+    assert remove_stale_socket(path) and not os.path.exists(path)
+    assert instance_ports_free(inst)

@@ -386,6 +386,13 @@ class HilServer:
                 conn.close()
             if not stopper():
                 self.core.log(f"autopilot disconnected at sim time {self.core.vehicle.time_s:.3f} s")
+            self.clean_stale()
+
+    def clean_stale(self) -> None:
+        """Remove the sockets a PX4 that just went away leaves behind (it closes our link as it exits)."""
+        from aircraft.bridge import remove_when_stale
+        for path in getattr(self.opts, "stale", ()):
+            remove_when_stale(path, wait_s=1.0)
 
     def close(self) -> None:
         if self.conn is not None:
