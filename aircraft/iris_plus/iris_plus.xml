@@ -62,29 +62,29 @@
       <location unit="M"> <x> -0.12 </x> <y> 0.18 </y> <z> -0.07 </z> </location>
       <static_friction> 0.8 </static_friction>
       <dynamic_friction> 0.5 </dynamic_friction>
-      <spring_coeff unit="N/M"> 3000 </spring_coeff>
-      <damping_coeff unit="N/M/SEC"> 100 </damping_coeff>
+      <spring_coeff unit="N/M"> 1000 </spring_coeff>
+      <damping_coeff unit="N/M/SEC"> 18 </damping_coeff>
     </contact>
     <contact type="STRUCTURE" name="LEG_REAR_LEFT">
       <location unit="M"> <x> 0.12 </x> <y> -0.15 </y> <z> -0.07 </z> </location>
       <static_friction> 0.8 </static_friction>
       <dynamic_friction> 0.5 </dynamic_friction>
-      <spring_coeff unit="N/M"> 3000 </spring_coeff>
-      <damping_coeff unit="N/M/SEC"> 100 </damping_coeff>
+      <spring_coeff unit="N/M"> 1000 </spring_coeff>
+      <damping_coeff unit="N/M/SEC"> 18 </damping_coeff>
     </contact>
     <contact type="STRUCTURE" name="LEG_FRONT_LEFT">
       <location unit="M"> <x> -0.12 </x> <y> -0.18 </y> <z> -0.07 </z> </location>
       <static_friction> 0.8 </static_friction>
       <dynamic_friction> 0.5 </dynamic_friction>
-      <spring_coeff unit="N/M"> 3000 </spring_coeff>
-      <damping_coeff unit="N/M/SEC"> 100 </damping_coeff>
+      <spring_coeff unit="N/M"> 1000 </spring_coeff>
+      <damping_coeff unit="N/M/SEC"> 18 </damping_coeff>
     </contact>
     <contact type="STRUCTURE" name="LEG_REAR_RIGHT">
       <location unit="M"> <x> 0.12 </x> <y> 0.15 </y> <z> -0.07 </z> </location>
       <static_friction> 0.8 </static_friction>
       <dynamic_friction> 0.5 </dynamic_friction>
-      <spring_coeff unit="N/M"> 3000 </spring_coeff>
-      <damping_coeff unit="N/M/SEC"> 100 </damping_coeff>
+      <spring_coeff unit="N/M"> 1000 </spring_coeff>
+      <damping_coeff unit="N/M/SEC"> 18 </damping_coeff>
     </contact>
     <!-- crash points, never touching in normal flight: motor bell tops and the shell top, so a
          vehicle that tips over or lands inverted rests on its airframe instead of sinking -->
