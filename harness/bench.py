@@ -16,7 +16,7 @@ GROUPS: dict[str, str] = {
     "campaign": "harness.bench_flight:campaign",
     "ray": "harness.bench_ray:ray",
     "viz": "harness.viz_bench:viz",
-    "real": "aircraft.links.bench:real_autopilots",     # figures only when CPSDIFF_ARDUCOPTER / CPSDIFF_PX4 are set
+    "real": "aircraft.links.bench:real_autopilots",     # where the real binaries are (../shared/autopilots or env)
 }
 
 

@@ -375,6 +375,24 @@ def _start(cmd: list[str], log_dir: str, name: str, cwd: str | None = None,
         err.close()
 
 
+SHARED_AUTOPILOTS = Path(__file__).resolve().parent.parent.parent / "shared" / "autopilots"
+_SHARED = {"arducopter": ("CPSDIFF_ARDUCOPTER", "arducopter-master", "bin/arducopter"),
+           "px4": ("CPSDIFF_PX4", "px4-main", "bin/px4")}
+
+
+def real_autopilot(kind: str) -> str | None:
+    """Where the real `kind` ('arducopter' or 'px4') binary is for tests and benchmarks, or None.
+
+    CPSDIFF_ARDUCOPTER / CPSDIFF_PX4 when set, else the shared builds next to the repository
+    (../shared/autopilots/arducopter-master, ../shared/autopilots/px4-main) when they are there.
+    """
+    env, folder, probe = _SHARED[kind]
+    if os.environ.get(env):
+        return os.environ[env]
+    path = SHARED_AUTOPILOTS / folder
+    return str(path) if os.access(path / probe, os.X_OK) else None
+
+
 def px4_socket(instance: int) -> str:
     """The UNIX socket a PX4 SITL instance serves its px4-<module> commands on."""
     return f"/tmp/px4-sock-{instance}"

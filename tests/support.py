@@ -96,23 +96,14 @@ def sitl_processes(under: str | None = None, instances: range | None = None) -> 
 
 # ---------------------------------------------------------------------- the real autopilots
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-SHARED = os.path.join(os.path.dirname(REPO), "shared", "autopilots")
 ENABLE_HINT = ("set CPSDIFF_ARDUCOPTER=/path/to/arducopter and CPSDIFF_PX4=/path/to/px4_sitl_default "
                "(or put the builds in ../shared/autopilots) to fly the real autopilots")
 
 
 def real_autopilot(kind: str) -> str | None:
-    """The real binary a test flies for `kind` ('arducopter' or 'px4'), or None.
-
-    From CPSDIFF_ARDUCOPTER / CPSDIFF_PX4, else the shared builds next to the repository
-    (../shared/autopilots/arducopter-master, ../shared/autopilots/px4-main) when they exist.
-    """
-    env = os.environ.get("CPSDIFF_ARDUCOPTER" if kind == "arducopter" else "CPSDIFF_PX4", "")
-    if env:
-        return env
-    default = os.path.join(SHARED, "arducopter-master" if kind == "arducopter" else "px4-main")
-    probe = os.path.join(default, "bin", "arducopter" if kind == "arducopter" else "px4")
-    return default if os.path.isfile(probe) and os.access(probe, os.X_OK) else None
+    """The real binary a test flies for `kind` ('arducopter' or 'px4'), or None (harness.launch.real_autopilot)."""
+    from harness.launch import real_autopilot as found
+    return found(kind)
 
 
 def real_processes(marker: str) -> list[int]:

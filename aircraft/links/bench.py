@@ -1,23 +1,26 @@
-"""Benchmark group for real autopilot binaries: how much of their lockstep speed the bridge keeps.
+"""Benchmark group `real`: the real autopilot binaries, per family and as a real-against-real campaign.
 
-`real_autopilots()` yields figures only for the binaries named in the environment:
+Runs where the binaries are: CPSDIFF_ARDUCOPTER / CPSDIFF_PX4, else the shared builds next to the
+repository (../shared/autopilots; harness.launch.real_autopilot). Figures, per family (`real.arducopter.*`,
+`real.px4.*`), measured in the configuration cpsdiff flies (ArduCopter at SIM_RATE_HZ 800, PX4 at 250 Hz):
 
-* ``CPSDIFF_ARDUCOPTER=/path/to/arducopter``:
-  - ``real.arducopter.flight_rtf``   real-time factor (simulated s per wall s) of ArduCopter flying
-    Fig. 3's horizontal mission through the ardupilot-json bridge and the whole harness (ground
-    station, energy, watchdog) at SIM_RATE_HZ 400, over the motors-running part of the flight;
-  - ``real.arducopter.bridge_rtf``   the same binary idle on the ground for CEILING_S against the
-    bridge (JSBSim stepped every frame);
-  - ``real.arducopter.ceiling_rtf``  the same, against a trivial responder that only answers each
-    servo packet with a precomputed resting state (timestamp + 1/400 s);
-  - ``real.arducopter.bridge_share`` bridge / ceiling in % (like for like: both idle; goal >= 80 %);
-  - ``real.arducopter.pipelined_rtf`` / ``pipelined_share``: the bridge with ``--pipeline`` (physics
-    stepped while ArduCopter computes; one step of actuator latency).
-* ``CPSDIFF_PX4=/path/to/px4_sitl_default``: the same three for PX4 at its 250 Hz lockstep
-  (``real.px4.*``); the trivial responder answers each HIL_ACTUATOR_CONTROLS with the next resting
-  HIL_SENSOR (and HIL_GPS at 10 Hz).
+* ``flight_rtf``: real-time factor (simulated s per wall s) of Fig. 3's horizontal mission through
+  the bridge and the whole harness (ground station, clock gate, energy, watchdog), over the
+  motors-running part of the flight;
+* ``bridge_rtf`` / ``ceiling_rtf`` / ``bridge_share``: the binary idle against the bridge, against a
+  trivial responder that only answers with a precomputed resting state (its ceiling), and bridge /
+  ceiling in % (like for like: both idle, best of ROUNDS);
+* ``start_to_armed_s``, ``disarm_to_exit_s``: the fixed cost of one run of the smoke mission in wall
+  seconds: from launching the processes to the armed vehicle (boot, readiness, upload, read-back, the
+  wait for the start time through the clock gate), and from the disarm to every process ended.
 
-Nothing is yielded when neither variable is set.
+And for the pair, real ArduCopter against real PX4 on the paper's input space (random search, seed 1,
+CAMPAIGN_EVALS evaluations), next to the built-in pair on the same inputs:
+
+* ``real.campaign.workersW.evaluations_per_min`` and ``builtin.campaign.workersW.evaluations_per_min``
+  for W = 1 and 2, and ``real.campaign.workersW.builtin_ratio`` (built-in / real).
+
+Nothing is yielded where neither binary is found.
 """
 from __future__ import annotations
 
@@ -31,11 +34,9 @@ import time
 from typing import Iterator
 
 CEILING_S = 5.0          # wall seconds measured per idle run (after its first 2 s)
-ROUNDS = 3               # idle runs of each kind, alternating; the best of each is reported
-# SIM_RATE_HZ 400 as the benchmark asks; at 400 Hz SITL's gyro runs at 400 Hz, below ArduCopter's
-# 1.8 x loop-rate pre-arm limit, so that one check (INS) is skipped for the benchmark flight:
-# ARMING_SKIPCHK on ArduPilot master, ARMING_CHECK (all other bits) on releases up to 4.6.
-AC_400 = "?SIM_RATE_HZ=400&ARMING_SKIPCHK=16&ARMING_CHECK=1048558"
+ROUNDS = 2               # idle runs of each kind, alternating; the best of each is reported
+AC_RATE_HZ = 800.0       # SIM_RATE_HZ of sitl/params/arducopter-iris.parm, what cpsdiff flies
+CAMPAIGN_EVALS = 4       # evaluations per campaign figure
 
 
 def _flight_rtf(spec_text: str, log_dir: str) -> float:
@@ -72,7 +73,7 @@ def _responder(stop: threading.Event, serve) -> threading.Thread:
 
 
 def _arducopter_idle(binary: str, log_dir: str, trivial: bool, pipeline: bool = False) -> float:
-    """ArduCopter idle on the ground at 400 Hz for CEILING_S: against the bridge or a trivial responder.
+    """ArduCopter idle on the ground at AC_RATE_HZ for CEILING_S: against the bridge or a trivial responder.
 
     The trivial responder answers every servo packet with a precomputed resting state whose
     timestamp advances 1/frame_rate per new frame; the bridge (the same JsonServer `cpsdiff physics`
@@ -111,7 +112,7 @@ def _arducopter_idle(binary: str, log_dir: str, trivial: bool, pipeline: bool = 
                     continue
                 rate, count, _ = pkt
                 if count != last:
-                    t = 0.0 if (last is None or count < last) else t + 1.0 / (rate or 400)
+                    t = 0.0 if (last is None or count < last) else t + 1.0 / AC_RATE_HZ
                     last = count
                     reply = (head + repr(t) + tail).encode()
                     frames[0] += 1
@@ -119,7 +120,7 @@ def _arducopter_idle(binary: str, log_dir: str, trivial: bool, pipeline: bool = 
         count = lambda: frames[0]          # noqa: E731
         close = sock.close
     else:
-        server = JsonServer(BridgeOptions(instance=inst, home=home, rate_hz=400.0, pipeline=pipeline))
+        server = JsonServer(BridgeOptions(instance=inst, home=home, rate_hz=AC_RATE_HZ, pipeline=pipeline))
         stopper = Stopper()
 
         def serve(stop: threading.Event) -> None:
@@ -129,7 +130,7 @@ def _arducopter_idle(binary: str, log_dir: str, trivial: bool, pipeline: bool = 
         def close() -> None:
             stopper.stop = True
     th = _responder(stop, serve)
-    spec = parse_spec(f"arducopter:{binary}{AC_400}")
+    spec = parse_spec(f"arducopter:{binary}")
     work = _fresh_dir(os.path.join(log_dir, "arducopter"))
     proc = _start(arducopter_command(spec, inst, 9, home, work), log_dir, "arducopter", cwd=work)
     launched = Launched([proc], ["arducopter"], log_dir)
@@ -150,7 +151,40 @@ def _arducopter_idle(binary: str, log_dir: str, trivial: bool, pipeline: bool = 
             server.close()
     if f1 <= f0:
         raise RuntimeError(f"{binary}: no servo packets reached the {'responder' if trivial else 'bridge'}")
-    return (f1 - f0) / 400.0 / (w1 - w0)
+    return (f1 - f0) / AC_RATE_HZ / (w1 - w0)
+
+
+def _px4_idle(build: str, log_dir: str) -> float:
+    """PX4 idle on the ground for CEILING_S against the bridge (a HilServer in a thread of this process)."""
+    from aircraft.bridge import BridgeOptions, Stopper
+    from aircraft.geo import Home
+    from aircraft.links.px4_hil import HilServer
+    from harness.launch import InstancePool, Launched, _fresh_dir, _start, parse_spec, prepare_px4
+
+    inst = InstancePool(start=240, count=8).take()
+    server = HilServer(BridgeOptions(link="px4-hil", instance=inst, home=Home(40.4222, -86.9322, 180.0),
+                                     rate_hz=250.0))
+    stopper = Stopper()
+    stop = threading.Event()
+    th = _responder(stop, lambda _stop: server.serve(stopper))
+    spec = parse_spec(f"px4:{build}")
+    work = _fresh_dir(os.path.join(log_dir, "px4"))
+    cmd, env = prepare_px4(spec, inst, 9, work)
+    proc = _start(cmd, log_dir, "px4", cwd=os.path.join(work, "rootfs"), env=env)
+    launched = Launched([proc], ["px4"], log_dir)
+    try:
+        time.sleep(5.0)
+        s0, w0 = server.core.steps, time.monotonic()
+        time.sleep(CEILING_S)
+        s1, w1 = server.core.steps, time.monotonic()
+    finally:
+        launched.stop()
+        stopper.stop = True
+        th.join(2.0)
+        server.close()
+    if s1 <= s0:
+        raise RuntimeError(f"{build}: PX4 did not run in lockstep against the bridge")
+    return (s1 - s0) * server.core.dt / (w1 - w0)
 
 
 def _px4_ceiling(build: str, log_dir: str) -> float:
@@ -228,32 +262,95 @@ def _px4_ceiling(build: str, log_dir: str) -> float:
     return (s1 - s0) * dt_us / 1e6 / (w1 - w0)
 
 
-def real_autopilots() -> Iterator["Figure"]:
-    """Real-time factors of the real binaries through the bridge and against a trivial responder."""
-    from harness.bench import Figure
+def _fixed_cost(spec_text: str, log_dir: str, instance: int) -> tuple[float, float]:
+    """(launch -> armed, disarm -> all processes ended) in wall seconds, flying smoke.yaml once."""
+    from harness.config import load_scenario
+    from harness.launch import parse_spec
+    from harness.model import Input, Status
+    from harness.run import RunOptions, fly_one
 
-    ac = os.environ.get("CPSDIFF_ARDUCOPTER")
-    px4 = os.environ.get("CPSDIFF_PX4")
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    sc = load_scenario(os.path.join(root, "scenarios", "smoke.yaml"))
+    mission = sc.mission("smoke")
+    marks: dict[str, float] = {}
+    armed = [False]
+
+    def listener(m) -> None:
+        if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1 and m.type not in (6, 18):
+            now = bool(m.base_mode & 128)
+            if now and "armed" not in marks:
+                marks["armed"] = time.monotonic()
+            if armed[0] and not now and "disarmed" not in marks:
+                marks["disarmed"] = time.monotonic()
+            armed[0] = now
+
+    budgets = sc.budgets.to_watchdog(mission, sc.home)
+    opts = RunOptions(budgets=budgets, energy=sc.energy, fence=sc.fence.to_watchdog(), seed=sc.seed)
+    t0 = time.monotonic()
+    flight = fly_one(parse_spec(spec_text), Input(mission), sc.home, opts, log_dir, instance, listener=listener)
+    t_end = time.monotonic()
+    if flight.result.status is not Status.OK or "disarmed" not in marks:
+        raise RuntimeError(f"{spec_text}: the smoke flight ended {flight.result.status.value}: {flight.result.reason}")
+    return marks["armed"] - t0, t_end - marks["disarmed"]
+
+
+def _campaign_rate(scenario_file: str, specs: tuple[str, str] | None, workers: int, db: str) -> float:
+    """Evaluations per minute of a CAMPAIGN_EVALS random campaign (seed 1) on the paper's input space."""
+    from harness.campaign import run_campaign
+    from harness.config import load_scenario
+
+    sc = load_scenario(scenario_file, {"a": specs[0], "b": specs[1]} if specs else None)
+    summary = run_campaign(sc, "random", CAMPAIGN_EVALS, 1, db, workers=workers, instance_base=100)
+    if summary.new != CAMPAIGN_EVALS:
+        raise RuntimeError(f"{scenario_file}: {summary.new} of {CAMPAIGN_EVALS} evaluations flown")
+    return 60.0 * summary.new / summary.wall_s
+
+
+def real_autopilots() -> Iterator["Figure"]:
+    """The real binaries: real-time factors, fixed cost per run, and a real-against-real campaign's rate."""
+    from harness.bench import Figure
+    from harness.launch import real_autopilot
+
+    ac = real_autopilot("arducopter")
+    px4 = real_autopilot("px4")
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     if ac:
         with tempfile.TemporaryDirectory(prefix="cpsdiff-bench-") as tmp:
-            flight = _flight_rtf(f"arducopter:{ac}{AC_400}", os.path.join(tmp, "flight"))
+            flight = _flight_rtf(f"arducopter:{ac}", os.path.join(tmp, "flight"))
+            start, stop = _fixed_cost(f"arducopter:{ac}", os.path.join(tmp, "cost"), 250)
             # alternate, best of ROUNDS each: the machine is shared, single runs vary by +-30 %
-            bridge = piped = ceiling = 0.0
+            bridge = ceiling = 0.0
             for i in range(ROUNDS):
                 bridge = max(bridge, _arducopter_idle(ac, os.path.join(tmp, f"bridge{i}"), trivial=False))
-                piped = max(piped, _arducopter_idle(ac, os.path.join(tmp, f"piped{i}"), trivial=False,
-                                                    pipeline=True))
                 ceiling = max(ceiling, _arducopter_idle(ac, os.path.join(tmp, f"ceiling{i}"), trivial=True))
         yield Figure("real.arducopter.flight_rtf", flight, "x real time")
         yield Figure("real.arducopter.bridge_rtf", bridge, "x real time")
         yield Figure("real.arducopter.ceiling_rtf", ceiling, "x real time")
         yield Figure("real.arducopter.bridge_share", 100.0 * bridge / ceiling, "%")
-        yield Figure("real.arducopter.pipelined_rtf", piped, "x real time")
-        yield Figure("real.arducopter.pipelined_share", 100.0 * piped / ceiling, "%")
+        yield Figure("real.arducopter.start_to_armed_s", start, "s")
+        yield Figure("real.arducopter.disarm_to_exit_s", stop, "s")
     if px4:
         with tempfile.TemporaryDirectory(prefix="cpsdiff-bench-") as tmp:
-            bridge = _flight_rtf(f"px4:{px4}", os.path.join(tmp, "bridge"))
-            ceiling = _px4_ceiling(px4, os.path.join(tmp, "ceiling"))
+            flight = _flight_rtf(f"px4:{px4}", os.path.join(tmp, "flight"))
+            start, stop = _fixed_cost(f"px4:{px4}", os.path.join(tmp, "cost"), 251)
+            bridge = ceiling = 0.0
+            for i in range(ROUNDS):
+                bridge = max(bridge, _px4_idle(px4, os.path.join(tmp, f"bridge{i}")))
+                ceiling = max(ceiling, _px4_ceiling(px4, os.path.join(tmp, f"ceiling{i}")))
+        yield Figure("real.px4.flight_rtf", flight, "x real time")
         yield Figure("real.px4.bridge_rtf", bridge, "x real time")
         yield Figure("real.px4.ceiling_rtf", ceiling, "x real time")
         yield Figure("real.px4.bridge_share", 100.0 * bridge / ceiling, "%")
+        yield Figure("real.px4.start_to_armed_s", start, "s")
+        yield Figure("real.px4.disarm_to_exit_s", stop, "s")
+    if ac and px4:
+        specs = (f"arducopter:{ac}", f"px4:{px4}")
+        with tempfile.TemporaryDirectory(prefix="cpsdiff-bench-") as tmp:
+            for workers in (1, 2):
+                real = _campaign_rate(os.path.join(root, "scenarios", "paper-real.yaml"), specs, workers,
+                                      os.path.join(tmp, f"real{workers}.db"))
+                builtin = _campaign_rate(os.path.join(root, "scenarios", "paper.yaml"), None, workers,
+                                         os.path.join(tmp, f"builtin{workers}.db"))
+                yield Figure(f"real.campaign.workers{workers}.evaluations_per_min", real, "eval/min")
+                yield Figure(f"builtin.campaign.workers{workers}.evaluations_per_min", builtin, "eval/min")
+                yield Figure(f"real.campaign.workers{workers}.builtin_ratio", builtin / real, "x")
