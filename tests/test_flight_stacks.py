@@ -68,6 +68,7 @@ def fly(family: str, spec: list[tuple], *, seed: int = 1, t_max: float = 600.0, 
     texts: list[str] = []
     touchdowns = 0
     was_air = False
+    air_s = 0.0
     max_sink_at_touch = 0.0
     arm_t = None
     disarm_t = None
@@ -92,9 +93,13 @@ def fly(family: str, spec: list[tuple], *, seed: int = 1, t_max: float = 600.0, 
         if not state.on_ground:
             tilt = math.degrees(math.acos(max(-1.0, min(1.0, math.cos(state.euler[0]) * math.cos(state.euler[1])))))
             max_tilt = max(max_tilt, tilt)
-            was_air = True
+            air_s += dt
+            if air_s > 0.5:                # a flight, not the legs' rebound of a few mm at touchdown
+                was_air = True
             max_sink = state.vel_ned[2]
-        elif was_air:
+        else:
+            air_s = 0.0
+        if state.on_ground and was_air:
             touchdowns += 1
             was_air = False
             max_sink_at_touch = max(max_sink_at_touch, max_sink)
