@@ -26,7 +26,8 @@ No RC is modelled: pilot sticks are neutral (centred in the air, throttle down o
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from types import MappingProxyType
+from typing import Mapping, Sequence
 
 from sitl.control.mathutil import (GRAVITY, constrain, sqrt_controller,
                                    sqrt_controller_2d)
@@ -81,6 +82,7 @@ DEFAULTS: dict[str, float] = {
     "RTL_ALT": 1500.0, "RTL_SPEED": 0.0, "RTL_ALT_FINAL": 0.0, "RTL_LOIT_TIME": 5000.0,
     "RTL_CLIMB_MIN": 0.0, "RTL_CONE_SLOPE": 3.0,
     "MIS_OPTIONS": 4.0, "AUTO_OPTIONS": 0.0, "DISARM_DELAY": 10.0,
+    "ARMING_CHECK": 1.0,        # 1 = all checks (AP_Arming); the built-in's only check is the mode
 }
 
 # spool states (AP_Motors::SpoolState)
@@ -106,6 +108,7 @@ class ArduCopterStack:
     """ArduCopter-like modes, arming, mission execution, navigation and control (see module doc)."""
 
     family = "arducopter"
+    defaults: Mapping[str, float] = MappingProxyType(DEFAULTS)   # what param.pck?withdefaults=1 reports
 
     def __init__(self, params: dict[str, float] | None = None, *, rate_hz: float = 400.0):
         self.params: dict[str, float] = dict(DEFAULTS)
@@ -837,6 +840,7 @@ class ArduCopterStack:
                 elif self._mode in ("LAND", "RTL") and self._spool == GROUND_IDLE:
                     self._auto_disarm_on_land()
                 self._land_detector(est, dt, grounded=True)
+                self._auto_disarm_idle(dt)
                 return
         m = self._mode
         if m == "AUTO":
@@ -867,6 +871,22 @@ class ArduCopterStack:
         self._learn_hover(est, dt)
         self._xy_active = True
         self._z_active = True
+
+    def _auto_disarm_idle(self, dt: float) -> None:
+        """DISARM_DELAY (Copter auto_disarm_check): disarm after that long armed on the ground at idle with nothing to do.
+
+        The timer runs only while the vehicle is landed, at ground idle and not about to take off
+        (no spool-up, no running mission, no takeoff): a harness-driven run never sits there with
+        its clock running, so its flights are unchanged.
+        """
+        delay = constrain(self.params["DISARM_DELAY"], 0.0, 127.0)
+        if delay <= 0 or not self._armed or not self._landed or self._spool != GROUND_IDLE or self.active:
+            self._disarm_timer = 0.0
+            return
+        self._disarm_timer += dt
+        if self._disarm_timer >= delay - 1e-9:
+            self._disarm_timer = 0.0
+            self._do_disarm("Disarming motors")
 
     def _auto_disarm_on_land(self) -> None:
         if self._spool == THROTTLE_UNLIMITED:

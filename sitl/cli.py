@@ -37,7 +37,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--gcs", type=parse_endpoint, default=None, metavar="udp:HOST:PORT",
                    help="where to send MAVLink (default udp:127.0.0.1:14550 + 10 x instance)")
     p.add_argument("--speedup", type=float, default=0.0,
-                   help="pace simulation at X times real time (default 0: as fast as possible)")
+                   help="pace simulation at X times real time (default 0: as fast as possible while flying "
+                        "with --idle-clock frozen; real time, 1, with --idle-clock run)")
+    p.add_argument("--idle-clock", choices=["run", "frozen"], default="run",
+                   help="run (default, for a person at a ground station): the simulation clock and the "
+                        "autopilot's timers (auto-disarm) run at rest too, at --speedup; frozen (what the "
+                        "harness asks for): at rest on the ground physics and clock stop, so a flight does "
+                        "not depend on how long the ground station took")
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
     add_environment_arguments(p, "from the start of the flight")
     p.add_argument("--param", type=parse_param, action="append", default=[], metavar="NAME=VALUE",
@@ -54,7 +60,7 @@ def options_from_args(a: argparse.Namespace):
     home, wind = environment_from_args(a)
     return SitlOptions(autopilot=a.autopilot, instance=a.instance, gcs=a.gcs, speedup=a.speedup, seed=a.seed,
                        home=home, wind=wind, params=dict(a.param), rate_hz=a.rate,
-                       physics=a.physics)
+                       physics=a.physics, idle_clock=a.idle_clock)
 
 
 def run(a: argparse.Namespace) -> int:

@@ -9,6 +9,24 @@ from dataclasses import dataclass, field
 
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 MAV_AUTOPILOT_PX4 = 12
+MAV_COMP_ID_ALL = 0
+MAV_COMP_ID_AUTOPILOT1 = 1
+MAV_COMP_ID_MISSIONPLANNER = 190
+MAV_CMD_REQUEST_PROTOCOL_VERSION = 519
+MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES = 520
+
+COMMAND_MESSAGES = frozenset({"COMMAND_LONG", "COMMAND_INT"})
+MISSION_MESSAGES = frozenset({"MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_REQUEST",
+                              "MISSION_REQUEST_INT", "MISSION_REQUEST_LIST", "MISSION_CLEAR_ALL",
+                              "MISSION_SET_CURRENT", "MISSION_ACK"})
+PARAM_MESSAGES = frozenset({"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"})
+
+# MAV_SYS_STATUS_SENSOR bits used below
+SENSOR_Z_ALTITUDE_CONTROL = 0x2000
+SENSOR_XY_POSITION_CONTROL = 0x4000
+SENSOR_GEOFENCE = 0x100000
+SENSOR_LOGGING = 0x1000000
+SENSOR_PREARM_CHECK = 0x10000000
 
 # ArduCopter custom_mode numbers (flight_mode.h / Copter parameter FLTMODE1 list).
 ARDUCOPTER_MODES: dict[str, int] = {
@@ -26,6 +44,43 @@ PX4_MODES: dict[str, tuple[int, int]] = {
 
 
 @dataclass(frozen=True)
+class SensorBits:
+    """SYS_STATUS onboard_control_sensors_{present,enabled,health} as the real family reports them.
+
+    Read from the real builds' telemetry (../shared/autopilots, SITL at rest and flying). ArduCopter:
+    GEOFENCE present and healthy but not enabled (FENCE_ENABLE 0; MAVProxy says "fence breach" when the
+    health bit is clear), Z/XY control enabled in the modes that control them, LOGGING enabled from the
+    first arming on (LOG_DISARMED 0), PREARM_CHECK healthy. PX4: constant, health bits beyond the
+    present ones (its health report), no geofence bit.
+    """
+
+    present: int
+    enabled: int                   # in a mode without automatic altitude or position control, before arming
+    health: int
+    position_modes: frozenset[str] = frozenset()   # modes that control altitude and position (adds Z | XY)
+    altitude_modes: frozenset[str] = frozenset()   # modes that control altitude only (adds Z)
+    enabled_once_armed: int = 0    # enabled from the first arming on
+
+    def bits(self, mode: str, armed_before: bool) -> tuple[int, int, int]:
+        """(present, enabled, health) in this mode, after an arming or not."""
+        control = 0
+        if mode in self.position_modes:
+            control = SENSOR_Z_ALTITUDE_CONTROL | SENSOR_XY_POSITION_CONTROL
+        elif mode in self.altitude_modes:
+            control = SENSOR_Z_ALTITUDE_CONTROL
+        enabled = self.enabled | control | (self.enabled_once_armed if armed_before else 0)
+        return self.present, enabled, self.health | control
+
+
+ARDUCOPTER_SENSORS = SensorBits(
+    present=0x5331FC2F, enabled=0x52219C2F, health=0x57319C2F,
+    position_modes=frozenset({"AUTO", "GUIDED", "LOITER", "RTL", "CIRCLE", "LAND", "POSHOLD", "BRAKE",
+                              "SMART_RTL"}),
+    altitude_modes=frozenset({"ALT_HOLD"}), enabled_once_armed=SENSOR_LOGGING)
+PX4_SENSORS = SensorBits(present=0x0300C02F, enabled=0x0301C02F, health=0x1320C83F)
+
+
+@dataclass(frozen=True)
 class Family:
     """The wire identity of one autopilot family as a built-in mimics it."""
 
@@ -37,7 +92,32 @@ class Family:
     upload_item_timeout_s: float   # re-request an item not received within this (wall seconds)
     upload_abort_s: float          # give up an upload after this long without an item (wall seconds)
     mission_start_any_params: bool  # PX4 honours MISSION_START p1; ArduCopter only accepts (0, 0)
+    sensors: SensorBits = ARDUCOPTER_SENSORS
+    data_streams: bool = False     # honours REQUEST_DATA_STREAM (ArduPilot does; PX4 ignores it)
+    param_file: bool = False       # serves @PARAM/param.pck over MAVFTP (ArduPilot); else every FTP request is NAKed
     modes: dict[str, int] = field(default_factory=dict)
+
+    def accepts(self, kind: str, target_system: int, target_component: int, sysid: int,
+                compid: int = MAV_COMP_ID_AUTOPILOT1, command: int = 0) -> bool:
+        """True if this family's autopilot handles a message of type `kind` addressed to (system, component).
+
+        ArduPilot (MAVLink_routing): system 0 or ours and component 0 or ours, for every message. PX4:
+        commands, mission and parameter messages need our system id itself (0 is not enough), a mission
+        message may also go to MAV_COMP_ID_MISSIONPLANNER (190), the capability requests to any
+        component; everything else as ArduPilot. A message for someone else is dropped without an answer.
+        """
+        broadcast_ok = target_system in (0, sysid) and target_component in (MAV_COMP_ID_ALL, compid)
+        if self.name != "px4":
+            return broadcast_ok
+        if kind in COMMAND_MESSAGES:
+            if command in (MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, MAV_CMD_REQUEST_PROTOCOL_VERSION):
+                return target_system in (0, sysid)
+            return target_system == sysid and target_component in (MAV_COMP_ID_ALL, compid)
+        if kind in MISSION_MESSAGES:
+            return target_system == sysid and target_component in (MAV_COMP_ID_ALL, compid, MAV_COMP_ID_MISSIONPLANNER)
+        if kind in PARAM_MESSAGES:
+            return target_system == sysid and target_component in (MAV_COMP_ID_ALL, compid)
+        return broadcast_ok
 
     def custom_mode(self, mode: str) -> int:
         """HEARTBEAT.custom_mode of a mode name."""
@@ -68,10 +148,12 @@ class Family:
 ARDUCOPTER = Family(
     name="arducopter", autopilot=MAV_AUTOPILOT_ARDUPILOTMEGA, home_is_item0=True, request_int=False,
     servo_interval_s=0.02, upload_item_timeout_s=1.0, upload_abort_s=8.0, mission_start_any_params=False,
+    sensors=ARDUCOPTER_SENSORS, data_streams=True, param_file=True,
 )
 PX4 = Family(
     name="px4", autopilot=MAV_AUTOPILOT_PX4, home_is_item0=False, request_int=True,
     servo_interval_s=1.0, upload_item_timeout_s=0.25, upload_abort_s=5.0, mission_start_any_params=True,
+    sensors=PX4_SENSORS, data_streams=False, param_file=False,
 )
 
 FAMILIES: dict[str, Family] = {"arducopter": ARDUCOPTER, "px4": PX4}

@@ -7,9 +7,15 @@ Two clock regimes keep runs deterministic and cheap:
   at rest, so freezing is exact) and the process sleeps on its socket, streaming telemetry on
   the wall clock with the frozen timestamp. So however long a ground station takes to upload
   and arm, the flight that follows is the same, bit for bit, for the same inputs and seed.
+
+That frozen idle clock (`--idle-clock frozen`) is for harness-driven runs, and the harness asks for
+it. A person at a ground station gets `--idle-clock run` (the command-line default): the clock, and
+with it every timer of the flight stack (ArduCopter's DISARM_DELAY, PX4's COM_DISARM_PRFLT), runs at
+rest too, paced at --speedup (1, real time, unless another factor is given), as a real SITL does.
 """
 from __future__ import annotations
 
+import errno
 import os
 import signal
 import sys
@@ -43,9 +49,27 @@ class SitlOptions:
     rate_hz: float = 400.0
     capacity_mah: float = 5100.0
     physics: str = "inprocess"           # or "ardupilot-json" / "px4-hil": fly through a bridge process
+    idle_clock: str = "frozen"           # "frozen": physics stops at rest (harness runs); "run": it never stops
+
+    def pace(self) -> float:
+        """The real-time factor the loop keeps: --speedup, at least real time when the idle clock runs."""
+        if self.idle_clock == "run" and self.speedup <= 0:
+            return 1.0
+        return self.speedup
 
 
 PHYSICS_LINKS = ("inprocess", "ardupilot-json", "px4-hil")
+IDLE_CLOCKS = ("frozen", "run")
+
+
+class PortInUse(OSError):
+    """The instance's MAVLink port is taken: says which port, which instance, and how to pick another."""
+
+    def __init__(self, message: str):
+        super().__init__(errno.EADDRINUSE, message)
+
+    def __str__(self) -> str:
+        return self.strerror
 
 
 def make_physics(opts: SitlOptions):
@@ -80,6 +104,8 @@ class SitlProcess:
 
         if opts.autopilot not in FAMILIES:
             raise ValueError(f"unknown built-in autopilot {opts.autopilot!r} (known: {', '.join(FAMILIES)})")
+        if opts.idle_clock not in IDLE_CLOCKS:
+            raise ValueError(f"unknown idle clock {opts.idle_clock!r} (known: {', '.join(IDLE_CLOCKS)})")
         self.opts = opts
         self.family = FAMILIES[opts.autopilot]
         self.vehicle = make_physics(opts)
@@ -93,14 +119,27 @@ class SitlProcess:
         ports = builtin_ports(opts.instance)
         gcs = opts.gcs or ("127.0.0.1", ports.gcs)
         self.tm = Telemetry(capacity_mah=opts.capacity_mah)
-        self.server = MavlinkServer(self.family, self.stack, opts.home, self.tm,
-                                    bind=(opts.bind_host, ports.mavlink), gcs=gcs)
+        self.server = self._serve(opts, ports.mavlink, gcs)
         self.dt_us = int(round(1e6 / opts.rate_hz))
         self.dt = self.dt_us / 1e6
         self.motors: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
         self.stop = False
         self.steps = 0
         self._parent = os.getppid()
+
+    def _serve(self, opts: SitlOptions, port: int, gcs: tuple[str, int]) -> MavlinkServer:
+        """The MAVLink endpoint on the instance's port; a taken port is a PortInUse naming port and instance."""
+        try:
+            return MavlinkServer(self.family, self.stack, opts.home, self.tm, bind=(opts.bind_host, port), gcs=gcs)
+        except OSError as exc:
+            if exc.errno != errno.EADDRINUSE:
+                raise
+            close = getattr(self.vehicle, "close", None)
+            if close:
+                close()
+            raise PortInUse(f"udp {opts.bind_host}:{port}, the MAVLink port of instance {opts.instance}, "
+                            f"is already in use (another SITL on instance {opts.instance}?); "
+                            f"--instance N picks another (ports are base + 10 x N)") from None
 
     def _orphaned(self) -> bool:
         """True once the process that started us is gone: a SITL never outlives its harness."""
@@ -111,10 +150,12 @@ class SitlProcess:
         gcs = self.server.peers[0] if self.server.peers else None
         return (f"cpsdiff-sitl: autopilot={self.family.name} instance={self.opts.instance} "
                 f"mavlink=udp:{host}:{port} gcs=udp:{gcs[0]}:{gcs[1]} physics={self.opts.physics} "
-                f"rate={self.opts.rate_hz:g}Hz seed={self.opts.seed} pid={os.getpid()}")
+                f"rate={self.opts.rate_hz:g}Hz seed={self.opts.seed} idle_clock={self.opts.idle_clock} "
+                f"speedup={self.opts.pace():g} pid={os.getpid()}")
 
     def _flying(self) -> bool:
-        return self.stack.active or not self.vehicle.state.on_ground
+        """True while physics must step: in flight, or always when the idle clock runs."""
+        return self.opts.idle_clock == "run" or self.stack.active or not self.vehicle.state.on_ground
 
     def _step(self) -> None:
         """One lockstep frame: physics, sensors and estimate, control, telemetry."""
@@ -144,7 +185,7 @@ class SitlProcess:
         """Free-running lockstep until the vehicle is idle again (or we are told to stop)."""
         server = self.server
         server.realign(self.tm.time_us)
-        speedup = self.opts.speedup
+        speedup = self.opts.pace()
         wall0, sim0 = time.monotonic(), self.tm.time_us
         n = 0
         step, tick, tm = self._step, server.tick, self.tm

@@ -1,8 +1,10 @@
 """The MAVLink face of a built-in autopilot: streams, commands, modes, parameters, the mission protocol.
 
 A ground station sees what it sees on a real ArduCopter or PX4: the family's HEARTBEAT identity
-and mode encoding, its mission quirks, its default stream rates. Every timestamp is simulation time.
-Malformed or hostile packets are counted and dropped, never fatal.
+and mode encoding, its SYS_STATUS sensor bits, its mission quirks, its default stream rates (and
+REQUEST_DATA_STREAM on the ArduCopter-like), its MAVLink routing (target system and component) and
+its answer to MAVFTP (the ArduCopter-like serves @PARAM/param.pck; the PX4-like refuses at once).
+Every timestamp is simulation time. Malformed or hostile packets are counted and dropped, never fatal.
 """
 from __future__ import annotations
 
@@ -14,7 +16,7 @@ import socket
 import struct
 import time
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, Mapping, Sequence
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -32,7 +34,6 @@ MODE_FLAG_STABILIZE = 16
 MODE_FLAG_GUIDED = 8
 MODE_FLAG_AUTO = 4
 FORCE_MAGIC = 21196
-SENSORS = 0x1 | 0x2 | 0x4 | 0x8 | 0x20 | 0x400 | 0x800 | 0x1000 | 0x8000 | 0x200000 | 0x2000000 | 0x10000000  # incl. PREARM_CHECK
 CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
                 | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
@@ -96,6 +97,22 @@ MSG_IDS: dict[str, int] = {
 }
 NAMES_BY_ID = {v: k for k, v in MSG_IDS.items()}
 
+# REQUEST_DATA_STREAM groups as ArduCopter fills them (GCS_MAVLink_Copter.cpp, the STREAM_*_msgs tables),
+# restricted to what a built-in sends: RAW_SENSORS (1) holds RAW_IMU / SCALED_PRESSURE (not modelled),
+# Copter has no RAW_CONTROLLER (4) group, and HEARTBEAT, EXTENDED_SYS_STATE, HOME_POSITION are in none.
+# MAV_DATA_STREAM_ALL (0) sets every group.
+DATA_STREAMS: dict[int, tuple[str, ...]] = {
+    mavlink.MAV_DATA_STREAM_RAW_SENSORS: (),
+    mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: ("SYS_STATUS", "MISSION_CURRENT", "GPS_RAW_INT"),
+    mavlink.MAV_DATA_STREAM_RC_CHANNELS: ("SERVO_OUTPUT_RAW",),
+    mavlink.MAV_DATA_STREAM_RAW_CONTROLLER: (),
+    mavlink.MAV_DATA_STREAM_POSITION: ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"),
+    mavlink.MAV_DATA_STREAM_EXTRA1: ("ATTITUDE",),
+    mavlink.MAV_DATA_STREAM_EXTRA2: ("VFR_HUD",),
+    mavlink.MAV_DATA_STREAM_EXTRA3: ("SYSTEM_TIME", "BATTERY_STATUS"),
+}
+MIN_PERIOD_US = 2500             # the fastest a stream goes: once per physics step at 400 Hz
+
 
 _HEADER = struct.Struct("<BBBBBBBHB")
 _mcrf4xx = getattr(mavlink, "mcrf4xx", None)     # the C CRC pymavlink's x25crc uses when it has it
@@ -138,6 +155,356 @@ class _Frame:
         return head + p + _CRC.pack(crc)
 
 
+# ---------------------------------------------------------------------- MAVFTP
+# The FILE_TRANSFER_PROTOCOL payload (mavlink.io/en/services/ftp.html): seq uint16, session, opcode, size,
+# req_opcode, burst_complete, padding (uint8 each), offset uint32, then data[239]; little-endian.
+FTP_HEADER = struct.Struct("<HBBBBBBI")
+FTP_PAYLOAD_LEN = 251
+FTP_DATA_MAX = FTP_PAYLOAD_LEN - FTP_HEADER.size      # 239
+(FTP_NONE, FTP_TERMINATE_SESSION, FTP_RESET_SESSIONS, FTP_LIST_DIRECTORY, FTP_OPEN_FILE_RO, FTP_READ_FILE,
+ FTP_CREATE_FILE, FTP_WRITE_FILE, FTP_REMOVE_FILE, FTP_CREATE_DIRECTORY, FTP_REMOVE_DIRECTORY, FTP_OPEN_FILE_WO,
+ FTP_TRUNCATE_FILE, FTP_RENAME, FTP_CALC_FILE_CRC32, FTP_BURST_READ_FILE) = range(16)
+FTP_ACK, FTP_NAK = 128, 129
+(FTP_ERR_NONE, FTP_ERR_FAIL, FTP_ERR_FAIL_ERRNO, FTP_ERR_INVALID_DATA_SIZE, FTP_ERR_INVALID_SESSION,
+ FTP_ERR_NO_SESSIONS_AVAILABLE, FTP_ERR_EOF, FTP_ERR_UNKNOWN_COMMAND, FTP_ERR_FILE_EXISTS, FTP_ERR_FILE_PROTECTED,
+ FTP_ERR_FILE_NOT_FOUND) = range(11)
+FTP_PATH_OPCODES = (FTP_LIST_DIRECTORY, FTP_OPEN_FILE_RO, FTP_CREATE_FILE, FTP_REMOVE_FILE, FTP_CREATE_DIRECTORY,
+                    FTP_REMOVE_DIRECTORY, FTP_OPEN_FILE_WO, FTP_TRUNCATE_FILE, FTP_RENAME, FTP_CALC_FILE_CRC32)
+FTP_SESSION_OPCODES = (FTP_READ_FILE, FTP_BURST_READ_FILE, FTP_WRITE_FILE)
+FTP_MAX_SESSIONS = 4             # open read sessions kept at once (the least recently used goes first)
+FTP_SESSION_TIMEOUT_S = 3.0      # ArduPilot reopens a session idle this long (FTP_SESSION_TIMEOUT)
+FTP_BURST_MAX_PACKETS = 2000     # ArduPilot's transfer_size: enough for the whole parameter file
+EINVAL = 22
+
+PARAM_DIR = "@PARAM"
+PARAM_FILE = "param.pck"
+PARAM_MAGIC = 0x671B             # AP_Filesystem_Param packed format; 0x671C when defaults are included
+PARAM_MAGIC_DEFAULTS = 0x671C
+PARAM_TYPE_FLOAT = 4             # AP_PARAM_FLOAT: every built-in parameter is a float (as PARAM_VALUE says)
+PARAM_SIZE_PER_ENTRY = 12        # ArduPilot's stat() estimate of param.pck: 12 bytes a parameter
+
+
+@dataclass(frozen=True)
+class FtpPacket:
+    """One MAVFTP payload: the 12-byte header and up to 239 bytes of data."""
+
+    seq: int
+    session: int
+    opcode: int
+    size: int = 0
+    req_opcode: int = 0
+    burst_complete: int = 0
+    offset: int = 0
+    data: bytes = b""
+
+    @classmethod
+    def decode(cls, payload: Sequence[int]) -> FtpPacket:
+        """Parse FILE_TRANSFER_PROTOCOL.payload (a short payload reads as zero-padded, as MAVLink 2 sends it)."""
+        raw = bytes(payload[:FTP_PAYLOAD_LEN]).ljust(FTP_PAYLOAD_LEN, b"\x00")
+        seq, session, opcode, size, req_opcode, burst, _pad, offset = FTP_HEADER.unpack_from(raw)
+        return cls(seq, session, opcode, size, req_opcode, burst, offset, raw[FTP_HEADER.size:])
+
+    def encode(self) -> list[int]:
+        """The 251 payload bytes of FILE_TRANSFER_PROTOCOL."""
+        head = FTP_HEADER.pack(self.seq & 0xFFFF, self.session, self.opcode, self.size, self.req_opcode,
+                               self.burst_complete, 0, self.offset & 0xFFFFFFFF)
+        return list((head + self.data[:FTP_DATA_MAX]).ljust(FTP_PAYLOAD_LEN, b"\x00"))
+
+    def path(self) -> str:
+        """The path a path opcode carries: data[:size] up to its first NUL."""
+        return self.data[:min(self.size, FTP_DATA_MAX)].split(b"\x00")[0].decode("ascii", errors="replace")
+
+
+@dataclass(frozen=True)
+class ParamQuery:
+    """The query string ArduPilot accepts on @PARAM/param.pck: ?start=N&count=C&withdefaults=1."""
+
+    start: int = 0
+    count: int = 0                # 0: to the end
+    with_defaults: bool = False
+
+
+def parse_param_query(text: str) -> ParamQuery | None:
+    """ParamQuery of 'start=50&count=10&withdefaults=1', or None if a value is out of range (EINVAL)."""
+    start, count, with_defaults = 0, 0, False
+    for part in filter(None, text.split("&")):
+        key, _, value = part.partition("=")
+        digits = value[:len(value) - len(value.lstrip("0123456789"))] or "0"   # strtoul: leading digits
+        v = int(digits)
+        if key == "start":
+            if v >= 0xFFFF:
+                return None
+            start = v
+        elif key == "count":
+            if v >= 0xFFFF:
+                return None
+            count = v
+        elif key == "withdefaults":
+            if v > 1:
+                return None
+            with_defaults = v == 1
+    return ParamQuery(start, count, with_defaults)
+
+
+def _f32(x: float) -> float:
+    return struct.unpack("<f", struct.pack("<f", x))[0]
+
+
+def pack_params(values: Mapping[str, float], defaults: Mapping[str, float], query: ParamQuery,
+                read_size: int) -> bytes:
+    """@PARAM/param.pck as ArduPilot packs it (AP_Filesystem_Param.cpp, libraries/AP_Filesystem/README.md).
+
+    Header: magic, num_params, total_params (uint16 LE). Per parameter, in the PARAM_VALUE order:
+    type (low nibble) and flags (high nibble, bit 0: a default follows), common prefix length with the
+    previous name (low nibble) and the remaining name length - 1 (high nibble), the remaining name,
+    the value, and with ?withdefaults=1 the default when it differs from the value. Zero pad bytes go
+    before an entry whose value would otherwise cross a `read_size` block of the file, so a block
+    fetched again never splits a value. Every built-in parameter is a float.
+    """
+    names = sorted(values)
+    total = len(names)
+    if total <= query.start:
+        return b""
+    chosen = names[query.start:]
+    if query.count:
+        chosen = chosen[:query.count]
+    header = struct.pack("<HHH", PARAM_MAGIC_DEFAULTS if query.with_defaults else PARAM_MAGIC, len(chosen), total)
+    out = bytearray()
+    last = b""
+    for name in chosen:
+        raw = name.encode("ascii", errors="replace")[:16]
+        common = 0
+        while common < min(len(raw), len(last), 15) and raw[common] == last[common]:
+            common += 1
+        if common == len(raw):            # never an empty remainder
+            common -= 1
+        rest = raw[common:]
+        value = _f32(float(values[name]))
+        default = _f32(float(defaults.get(name, value)))
+        add_default = query.with_defaults and value != default
+        entry = bytes([PARAM_TYPE_FLOAT | (int(add_default) << 4), common | ((len(rest) - 1) << 4)]) + rest \
+            + struct.pack("<f", value) + (struct.pack("<f", default) if add_default else b"")
+        end_mod = (len(out) + len(header) + len(entry)) % read_size
+        if 0 < end_mod < 4:
+            out += b"\x00" * (4 - end_mod)
+        out += entry
+        last = raw
+    return header + bytes(out)
+
+
+@dataclass
+class _FtpSession:
+    """An open read session of one client: the file is packed at its first read (the padding depends on the size)."""
+
+    name: str
+    query: ParamQuery
+    data: bytes | None = None
+    last_wall: float = 0.0
+
+
+@dataclass
+class _FtpLast:
+    """The last reply, re-sent when the same request comes again (its answer was lost)."""
+
+    client: tuple[int, int]
+    session: int
+    opcode: int                   # of the request it answered
+    seq: int
+    msg: object = None
+
+
+class FtpServer:
+    """The vehicle side of MAVFTP as the family answers it.
+
+    ArduCopter-like (ArduPilot's GCS_FTP.cpp): a read-only virtual file system with @PARAM/param.pck
+    (OpenFileRO, ReadFile, BurstReadFile, ListDirectory, TerminateSession, ResetSessions); anything
+    else is refused with Fail, a missing file with FileNotFound. PX4-like: no files, so every path
+    opcode gets FileNotFound, a read on no session InvalidSession, others UnknownCommand. Every
+    request gets its answer at once (seq + 1, same session, req_opcode set), so a ground station
+    falls back to PARAM_REQUEST_LIST straight away when it cannot have the file.
+    """
+
+    def __init__(self, family: Family, params: Callable[[], Mapping[str, float]], defaults: Mapping[str, float],
+                 send: Callable[[object, tuple[str, int] | None], None], wall: Callable[[], float],
+                 on_param_open: Callable[[], None] = lambda: None):
+        self.family = family
+        self._params = params
+        self._defaults = defaults
+        self._send = send
+        self._wall = wall
+        self._on_param_open = on_param_open      # ArduPilot sends its banner when param.pck is opened
+        self._sessions: dict[tuple[int, int, int], _FtpSession] = {}
+        self._last = _FtpLast((-1, -1), -1, -1, -1)
+        self.requests = 0
+
+    def handle(self, msg, addr: tuple[str, int]) -> None:
+        """Answer one FILE_TRANSFER_PROTOCOL request."""
+        self.requests += 1
+        req = FtpPacket.decode(msg.payload)
+        client = (msg.get_srcSystem(), msg.get_srcComponent())
+        if req.opcode in (FTP_ACK, FTP_NAK):
+            return                                   # a client's own replies: not for a server
+        last = self._last
+        if (last.msg is not None and last.client == client and last.session == req.session
+                and last.opcode == req.opcode and last.seq == req.seq + 1):
+            self._send(last.msg, addr)               # a retry (same seq, session and opcode): our answer was lost
+            return
+        if self.family.param_file:
+            replies = self._ardupilot(req, client)
+        else:
+            replies = [self._px4(req, client)]
+        for reply in replies:
+            out = mavlink.MAVLink_file_transfer_protocol_message(0, client[0], client[1], reply.encode())
+            self._send(out, addr)
+            self._last = _FtpLast(client, req.session, req.opcode, reply.seq, out)
+
+    # ------------------------------------------------------------------ answers
+    @staticmethod
+    def _ack(req: FtpPacket, data: bytes = b"", offset: int = 0, seq: int | None = None,
+             burst_complete: int = 0) -> FtpPacket:
+        return FtpPacket(req.seq + 1 if seq is None else seq, req.session, FTP_ACK, len(data), req.opcode,
+                         burst_complete, offset, data)
+
+    @staticmethod
+    def _nak(req: FtpPacket, error: int, errno: int | None = None, offset: int = 0, seq: int | None = None,
+             burst_complete: int = 0) -> FtpPacket:
+        data = bytes([error]) if errno is None else bytes([error, errno])
+        return FtpPacket(req.seq + 1 if seq is None else seq, req.session, FTP_NAK, len(data), req.opcode,
+                         burst_complete, offset, data)
+
+    def _px4(self, req: FtpPacket, client: tuple[int, int]) -> FtpPacket:
+        """PX4's answers on a vehicle without files (mavlink_ftp.cpp error codes)."""
+        if req.opcode in (FTP_NONE, FTP_RESET_SESSIONS):
+            return self._ack(req)
+        if req.opcode in FTP_PATH_OPCODES:
+            return self._nak(req, FTP_ERR_FILE_NOT_FOUND)
+        if req.opcode in FTP_SESSION_OPCODES + (FTP_TERMINATE_SESSION,):
+            return self._nak(req, FTP_ERR_INVALID_SESSION)
+        return self._nak(req, FTP_ERR_UNKNOWN_COMMAND)
+
+    def _ardupilot(self, req: FtpPacket, client: tuple[int, int]) -> list[FtpPacket]:
+        """ArduPilot's answers (GCS_FTP.cpp) over the virtual file system @PARAM/param.pck."""
+        key = (client[0], client[1], req.session)
+        op = req.opcode
+        if op == FTP_RESET_SESSIONS:
+            for k in [k for k in self._sessions if k[:2] == client]:
+                del self._sessions[k]
+            return [self._ack(req)]
+        if req.size > FTP_DATA_MAX:
+            return [self._nak(req, FTP_ERR_INVALID_DATA_SIZE)]
+        if op == FTP_NONE:
+            return [self._ack(req)]
+        if op == FTP_TERMINATE_SESSION:
+            self._sessions.pop(key, None)
+            return [self._ack(req)]
+        if op == FTP_LIST_DIRECTORY:
+            return [self._list(req)]
+        if op == FTP_OPEN_FILE_RO:
+            return [self._open(req, key)]
+        if op == FTP_READ_FILE:
+            return [self._read(req, key)]
+        if op == FTP_BURST_READ_FILE:
+            return self._burst(req, key)
+        return [self._nak(req, FTP_ERR_FAIL)]        # write, remove, rename, CRC ...: not on this file system
+
+    def _param_name(self, path: str) -> tuple[str, str] | None:
+        """(file, query) of a path into @PARAM, or None if the path names nothing we have."""
+        path = path.lstrip("/")
+        prefix = PARAM_DIR + "/"
+        if not path.startswith(prefix):
+            return None
+        name, _, query = path[len(prefix):].partition("?")
+        return (name, query) if name == PARAM_FILE else None
+
+    def _size_estimate(self) -> int:
+        return len(self._params()) * PARAM_SIZE_PER_ENTRY
+
+    def _list(self, req: FtpPacket) -> FtpPacket:
+        """ListDirectory: '/' holds the @PARAM directory, @PARAM holds param.pck (its size as stat() estimates it)."""
+        if req.size == 0:
+            return self._nak(req, FTP_ERR_INVALID_DATA_SIZE)
+        path = req.path().strip("/")
+        if path == "":
+            entries = [f"D{PARAM_DIR}"]
+        elif path == PARAM_DIR:
+            entries = [f"F{PARAM_FILE}\t{self._size_estimate()}"]
+        else:
+            return self._nak(req, FTP_ERR_FILE_NOT_FOUND, offset=req.offset)
+        data = b""
+        for entry in entries[req.offset:]:
+            raw = entry.encode() + b"\x00"
+            if len(data) + len(raw) >= FTP_DATA_MAX:
+                break
+            data += raw
+        if not data:
+            return self._nak(req, FTP_ERR_EOF, offset=req.offset)
+        return self._ack(req, data, offset=req.offset)
+
+    def _open(self, req: FtpPacket, key: tuple[int, int, int]) -> FtpPacket:
+        """OpenFileRO: a session on param.pck; its size in the ACK is ArduPilot's estimate (12 bytes a parameter)."""
+        now = self._wall()
+        held = self._sessions.get(key)
+        if held is not None and now - held.last_wall <= FTP_SESSION_TIMEOUT_S:
+            return self._nak(req, FTP_ERR_FAIL)          # one open file a session (a retry finds it open)
+        if req.size == 0:
+            return self._nak(req, FTP_ERR_INVALID_DATA_SIZE)
+        target = self._param_name(req.path())
+        if target is None:
+            return self._nak(req, FTP_ERR_FILE_NOT_FOUND)
+        query = parse_param_query(target[1])
+        if query is None:
+            return self._nak(req, FTP_ERR_FAIL_ERRNO, EINVAL)
+        self._sessions.pop(key, None)
+        while len(self._sessions) >= FTP_MAX_SESSIONS:
+            oldest = min(self._sessions, key=lambda k: self._sessions[k].last_wall)
+            del self._sessions[oldest]
+        self._sessions[key] = _FtpSession(target[0], query, last_wall=now)
+        self._on_param_open()
+        return self._ack(req, struct.pack("<I", self._size_estimate()))
+
+    def _file(self, session: _FtpSession, read_size: int) -> bytes:
+        """The session's file, packed for the block size of its first read."""
+        if session.data is None:
+            session.data = pack_params(self._params(), self._defaults, session.query, max(1, read_size))
+        return session.data
+
+    def _read(self, req: FtpPacket, key: tuple[int, int, int]) -> FtpPacket:
+        """ReadFile: up to `size` bytes from `offset`; NAK EOF at or past the end."""
+        session = self._sessions.get(key)
+        if session is None:
+            return self._nak(req, FTP_ERR_FILE_NOT_FOUND)
+        session.last_wall = self._wall()
+        count = min(FTP_DATA_MAX, req.size)
+        data = self._file(session, count)[req.offset:req.offset + count]
+        if not data:
+            return self._nak(req, FTP_ERR_EOF)
+        return self._ack(req, data, offset=req.offset)
+
+    def _burst(self, req: FtpPacket, key: tuple[int, int, int]) -> list[FtpPacket]:
+        """BurstReadFile: blocks of `size` (0: 239) bytes from `offset` to the end, then NAK EOF.
+
+        As ArduPilot: each block's seq goes up by one, the short last block has burst_complete set, and
+        the EOF NAK follows at the end offset.
+        """
+        session = self._sessions.get(key)
+        if session is None:
+            return [self._nak(req, FTP_ERR_FILE_NOT_FOUND)]
+        session.last_wall = self._wall()
+        block = min(FTP_DATA_MAX, req.size or FTP_DATA_MAX)
+        data = self._file(session, block)
+        out: list[FtpPacket] = []
+        seq, offset = req.seq + 1, req.offset
+        for _ in range(FTP_BURST_MAX_PACKETS):
+            chunk = data[offset:offset + block]
+            if not chunk:
+                out.append(self._nak(req, FTP_ERR_EOF, offset=offset, seq=seq))
+                break
+            out.append(self._ack(req, chunk, offset=offset, seq=seq, burst_complete=int(len(chunk) < block)))
+            offset += len(chunk)
+            seq += 1
+        return out
+
+
 class MavlinkServer:
     """One UDP MAVLink endpoint of a vehicle: handles what arrives, emits streams when due."""
 
@@ -164,6 +531,9 @@ class MavlinkServer:
         self.rx = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=1)
         self.rx.robust_parsing = True
         self.missions = MissionServer(family, home, self.send, stack.set_mission)
+        self.ftp = FtpServer(family, lambda: self.stack.params, getattr(stack, "defaults", {}), self.send, wall,
+                             self._banner)
+        self._armed_before = False     # SYS_STATUS: ArduPilot's logging is enabled from the first arming on
         self.periods_us: dict[str, int] = {k: int(v * 1e6) for k, v in DEFAULT_STREAMS.items()}
         self.periods_us["SERVO_OUTPUT_RAW"] = int(family.servo_interval_s * 1e6)
         self.next_due_us: dict[str, int] = {k: 0 for k in self.periods_us}
@@ -224,6 +594,11 @@ class MavlinkServer:
 
     def text(self, severity: int, text: str) -> None:
         self.send(mavlink.MAVLink_statustext_message(severity, text[:50].encode()))
+
+    def _banner(self) -> None:
+        """What ArduCopter says when a ground station opens @PARAM/param.pck: firmware and frame."""
+        self.text(6, "ArduCopter V4.5.0 (cpsdiff built-in)")
+        self.text(6, "Frame: QUAD/X")
 
     # ------------------------------------------------------------------ streams
     def realign(self, now_us: int) -> None:
@@ -301,8 +676,10 @@ class MavlinkServer:
     def _sys_status(self):
         tm = self.tm
         remaining = max(0, min(100, int(100.0 * (1.0 - tm.consumed_mah / tm.capacity_mah))))
+        self._armed_before = self._armed_before or self.stack.armed
+        present, enabled, health = self.family.sensors.bits(self.stack.mode, self._armed_before)
         return mavlink.MAVLink_sys_status_message(
-            SENSORS, SENSORS, SENSORS, 100, int(tm.battery_v * 1000), int(tm.battery_a * 100), remaining,
+            present, enabled, health, 100, int(tm.battery_v * 1000), int(tm.battery_a * 100), remaining,
             0, 0, 0, 0, 0, 0)
 
     def _system_time(self):
@@ -396,8 +773,9 @@ class MavlinkServer:
     def _autopilot_version(self):
         version = (4 << 24) | (5 << 16) | (0 << 8) | 255 if self.family.name == "arducopter" else \
             (1 << 24) | (15 << 16) | (0 << 8) | 255
+        capabilities = CAPABILITIES | (mavlink.MAV_PROTOCOL_CAPABILITY_FTP if self.family.param_file else 0)
         return mavlink.MAVLink_autopilot_version_message(
-            CAPABILITIES, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0x0C5D1FF000000000 + self.sysid)
+            capabilities, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0x0C5D1FF000000000 + self.sysid)
 
     # ------------------------------------------------------------------ receiving
     def wait(self, timeout_s: float) -> None:
@@ -449,13 +827,14 @@ class MavlinkServer:
                 what = f" {getattr(msg, 'command', '')}" if msg.get_type().startswith("COMMAND") else ""
                 self.text(3, f"bad {msg.get_type()}{what}: {type(exc).__name__}")
 
-    def _for_us(self, msg) -> bool:
-        ts = getattr(msg, "target_system", 0)
-        return ts in (0, self.sysid)
+    def _for_us(self, msg, kind: str) -> bool:
+        """MAVLink routing as the family does it: a message addressed to another system or component is not ours."""
+        return self.family.accepts(kind, getattr(msg, "target_system", 0), getattr(msg, "target_component", 0),
+                                   self.sysid, command=getattr(msg, "command", 0))
 
     def _handle(self, msg, addr) -> None:
         kind = msg.get_type()
-        if not self._for_us(msg):
+        if not self._for_us(msg, kind):
             self.stats.ignored += 1
             return
         now_wall = self.wall()
@@ -503,6 +882,10 @@ class MavlinkServer:
         elif kind == "TIMESYNC":
             if msg.tc1 == 0:
                 self.send(mavlink.MAVLink_timesync_message(self.tm.time_us * 1000, msg.ts1), addr)
+        elif kind == "FILE_TRANSFER_PROTOCOL":
+            self.ftp.handle(msg, addr)
+        elif kind == "REQUEST_DATA_STREAM" and self.family.data_streams:
+            self._request_data_stream(msg.req_stream_id, msg.req_message_rate, msg.start_stop)
         else:
             self.stats.ignored += 1
 
@@ -591,11 +974,31 @@ class MavlinkServer:
             period = int((self.family.servo_interval_s if name == "SERVO_OUTPUT_RAW"
                           else DEFAULT_STREAMS[name]) * 1e6)
         else:
-            period = max(int(interval_us), 2500)
-        self.periods_us[name] = period
+            period = max(int(interval_us), MIN_PERIOD_US)
+        self._set_period(name, period)
+        return mavlink.MAV_RESULT_ACCEPTED, ""
+
+    def _request_data_stream(self, stream_id: int, rate_hz: int, start_stop: int) -> None:
+        """REQUEST_DATA_STREAM as ArduPilot handles it: every message of the group(s) at 1000 // rate ms, 0 or stop = off.
+
+        No answer is sent (ArduPilot sends none); a later SET_MESSAGE_INTERVAL overrides it per message.
+        """
+        if start_stop not in (0, 1):
+            return
+        if stream_id == mavlink.MAV_DATA_STREAM_ALL:
+            names = [n for group in DATA_STREAMS.values() for n in group]
+        else:
+            names = list(DATA_STREAMS.get(stream_id, ()))
+        rate = rate_hz if start_stop == 1 else 0
+        period = max(MIN_PERIOD_US, min(60000, 1000 // rate) * 1000) if rate > 0 else 0
+        for name in names:
+            self._set_period(name, period)
+
+    def _set_period(self, name: str, period_us: int) -> None:
+        """Stream `name` every period_us of the stream clock from now on (0: not at all)."""
+        self.periods_us[name] = period_us
         self.next_due_us[name] = self.clock_us
         self.next_any_us = min(self.next_any_us, self.clock_us)
-        return mavlink.MAV_RESULT_ACCEPTED, ""
 
     def close(self) -> None:
         self.sock.close()

@@ -44,7 +44,8 @@ def test_mavsdk_flies_the_builtin(family, tmp_path):
     sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     assert sdk.add_any_connection(f"udpin://127.0.0.1:{port}").name == "SUCCESS"
     proc = subprocess.Popen([sys.executable, "-m", "sitl", "--autopilot", family, "--instance", str(POOL.take()),
-                             "--gcs", f"udp:127.0.0.1:{port}", "--home", ",".join(map(str, HOME))],
+                             "--gcs", f"udp:127.0.0.1:{port}", "--home", ",".join(map(str, HOME)),
+                             "--idle-clock", "frozen"],            # as fast as the harness flies it
                             stdout=subprocess.DEVNULL, stderr=open(tmp_path / "sitl.err", "wb"),
                             start_new_session=True)
     try:

@@ -30,7 +30,7 @@ class Vehicle:
                                                dialect="ardupilotmega")
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "sitl", "--autopilot", autopilot, "--instance", str(POOL.take()),
-             "--gcs", f"udp:127.0.0.1:{port}", "--home", ",".join(map(str, HOME))],
+             "--gcs", f"udp:127.0.0.1:{port}", "--home", ",".join(map(str, HOME)), "--idle-clock", "frozen"],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
         banner = self.proc.stdout.readline().decode()
         host, port_text = banner.split("mavlink=udp:")[1].split()[0].rsplit(":", 1)
