@@ -182,6 +182,14 @@ class _CampaignLock:
         self._f.close()
 
 
+def setup_of(scenario, native_logs: bool = False):
+    """The FlightSetup of a campaign's scenario (harness.executor), with or without native logs."""
+    from dataclasses import replace
+
+    from harness.executor import FlightSetup
+    return replace(FlightSetup.from_scenario(scenario), native_logs=native_logs)
+
+
 def run_campaign(scenario, algorithm: str, iterations: int | None, seed: int, db: str | os.PathLike[str], *,
                  workers: int | None = 1, batch: int | None = None, resume: bool = False, name: str | None = None,
                  params: Mapping[str, Any] | None = None, executor=None, instance_base: int = 0,
@@ -189,9 +197,12 @@ def run_campaign(scenario, algorithm: str, iterations: int | None, seed: int, db
                  ray_options: Mapping[str, Any] | None = None,
                  progress: Callable[[Progress], None] | None = None,
                  warn: Callable[[str], None] | None = None,
-                 on_evaluation: Callable[[int, Evaluation], None] | None = None) -> CampaignSummary:
+                 on_evaluation: Callable[[int, Evaluation], None] | None = None,
+                 native_logs: bool = False) -> CampaignSummary:
     """Create (or, with resume, continue) a campaign and run it to `iterations` stored evaluations.
 
+    `native_logs`: keep the autopilots' own logs (PX4 ULog, ArduCopter DataFlash) of every run (off
+    by default: a PX4 flight writes about 27 MB; confirmation re-flights keep theirs).
     `executor`: an harness.executor.Executor (default: LocalExecutor(workers) flying the scenario's
     controllers). `batch`: proposals per ask (default: workers). `params` override the scenario's
     parameters of the algorithm. `iterations` None: the stored campaign's (resume) or the scenario's.
@@ -227,11 +238,10 @@ def run_campaign(scenario, algorithm: str, iterations: int | None, seed: int, db
             if executor_kind == "ray":          # issue 8: harness/executor_ray.py; joins the cluster here
                 from harness.executor_ray import RayExecutor
 
-                executor = RayExecutor(ray_address, workers, FlightSetup.from_scenario(scenario),
+                executor = RayExecutor(ray_address, workers, setup_of(scenario, native_logs),
                                        instance_base=instance_base, **dict(ray_options or {}))
             else:
-                executor = LocalExecutor(workers or 1, FlightSetup.from_scenario(scenario),
-                                         instance_base=instance_base)
+                executor = LocalExecutor(workers or 1, setup_of(scenario, native_logs), instance_base=instance_base)
         except InputError:                      # names its own flag (--ray-address, ...)
             raise
         except ValueError as exc:
@@ -460,6 +470,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--viz", nargs="+", metavar=("MODE", "FILE"),          # harness/viz: the Rerun search view
                    help="Rerun view of the search (Diff per evaluation, best so far, each evaluation's paths): "
                         "live | serve [KEEP_S] | save FILE.rrd")
+    p.add_argument("--native-logs", action="store_true",
+                   help="keep the autopilots' own logs (PX4 ULog, ArduCopter DataFlash .BIN) of every run; "
+                        "confirmation re-flights always keep theirs")
     p.add_argument("--confirm", action=argparse.BooleanOptionalAction, default=True,   # harness/confirm.py
                    help="at the end, fly the best search.confirm.top_k inputs search.confirm.repeats times again "
                         "and report each one's Diff as mean and spread (default: on)")
@@ -567,9 +580,17 @@ def format_summary(s: CampaignSummary) -> str:
 
 
 def cli_main(args: argparse.Namespace) -> int:
-    """`cpsdiff search`."""
+    """`cpsdiff search`.
+
+    Bad input is an InputError before anything is stored or started (harness/cli.py prints it in one
+    line); a disk that fills during the campaign ends it with one line saying so: every evaluation
+    stored before is kept, and --resume goes on from there.
+    """
+    from aircraft.cli_args import seed_problem
     from harness import search
     from harness.config import load_scenario
+    from harness.errors import disk_full
+    from harness.store import store_path_problem
 
     override = {k: v for k, v in (("a", getattr(args, "spec_a", None)), ("b", getattr(args, "spec_b", None))) if v}
     scenario = load_scenario(args.scenario, override or None)
@@ -577,6 +598,8 @@ def cli_main(args: argparse.Namespace) -> int:
         raise InputError.at(args.scenario, "space", "missing: cpsdiff search needs an input space (see docs/scenarios.md)")
     algorithm = args.algorithm or scenario.search.algorithm
     search.algorithm_class(algorithm, "--algorithm" if args.algorithm else f"{args.scenario}: search.algorithm")
+    if args.seed is not None and (why := seed_problem(args.seed)):
+        raise InputError(f"--seed: {why}")
     seed = scenario.search_seed if args.seed is None else args.seed
     workers = auto_workers(scenario) if args.workers is None else args.workers
     executor_kind = getattr(args, "executor", "local")      # issue 8: --executor ray
@@ -591,8 +614,10 @@ def cli_main(args: argparse.Namespace) -> int:
     if args.instance_base < 0:
         raise InputError(f"--instance-base: must be 0 or more, got {args.instance_base}")
     db = args.db or os.path.join("results", f"{scenario.name or 'scenario'}-{algorithm}.db")
+    if why := store_path_problem(db):           # before anything is created or started
+        raise InputError(f"--db {db}: {why}")
     params = parse_params(args.param)
-    live = _LiveLine()
+    live = _LiveLine(sys.stderr)          # the stderr of now (the default was bound at import)
     viz = None                                   # --viz: harness/viz's search view
     if getattr(args, "viz", None):
         from harness.viz import open_search_viz
@@ -602,12 +627,20 @@ def cli_main(args: argparse.Namespace) -> int:
                                workers=None if ray_kw and args.workers is None else workers, **ray_kw,
                                resume=args.resume,
                                name=args.name, params=params, instance_base=args.instance_base, progress=live,
-                               on_evaluation=viz.evaluation if viz else None)
+                               on_evaluation=viz.evaluation if viz else None,
+                               native_logs=getattr(args, "native_logs", False))
     except KeyboardInterrupt:
         live.end()
         print("cpsdiff search: interrupted; every finished evaluation is stored (continue with --resume)",
               file=sys.stderr)
         return 130
+    except Exception as exc:
+        if not disk_full(exc):
+            raise
+        live.end()                  # each evaluation is its own transaction: the ones before are on disk
+        print(f"cpsdiff search: error: {db}: the disk is full; every finished evaluation is stored: "
+              "free some space, then continue with --resume", file=sys.stderr)
+        return 2
     finally:
         if viz:
             viz.close()

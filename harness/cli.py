@@ -2,13 +2,37 @@
 from __future__ import annotations
 
 import argparse
+import re
 import signal
 import sys
-from typing import Callable, Sequence
+from typing import Callable, NoReturn, Sequence
 
 
 class UsageError(Exception):
     """Bad input from the user: printed as one line, exit code 2."""
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse whose usage errors are one line (`cpsdiff fly: error: --seed: ...`, exit code 2), like
+    every other input error; the subcommands' parsers are of this class too (add_subparsers)."""
+
+    def error(self, message: str) -> NoReturn:
+        text = " ".join(message.split())
+        text = re.sub(r"^argument (\S+): \1: ", r"\1: ", text).removeprefix("argument ")
+        self.exit(2, f"{self.prog}: error: {text} (see {self.prog} --help)\n")
+
+
+def _checked(run: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+    """`run` of a vehicle process (`cpsdiff sitl`, `cpsdiff physics`) after the checks of the values
+    whose options are defined elsewhere (--seed, --speedup: aircraft/cli_args.py's limits)."""
+    def checked(args: argparse.Namespace) -> int:
+        from aircraft.cli_args import process_problem
+
+        why = process_problem(args)
+        if why:
+            raise UsageError(why)
+        return run(args)
+    return checked
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -34,7 +58,7 @@ def _add_sitl(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("sitl", help="run one built-in autopilot as a SITL process")
     sitl_cli.add_arguments(p)
-    p.set_defaults(func=sitl_cli.run)
+    p.set_defaults(func=_checked(sitl_cli.run))
 
 
 def _add_physics(sub: argparse._SubParsersAction) -> None:
@@ -43,7 +67,7 @@ def _add_physics(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("physics", help="serve the JSBSim IRIS+ to one autopilot over a physics link "
                                        "(ardupilot-json, px4-hil)")
     bridge.add_arguments(p)
-    p.set_defaults(func=bridge.run)
+    p.set_defaults(func=_checked(bridge.run))
 
 
 def _add_fly(sub: argparse._SubParsersAction) -> None:
@@ -95,7 +119,7 @@ SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_bench, _
 
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser, with every subcommand."""
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="cpsdiff",
         description="Energy-aware differential testing for drone autopilots.",
     )
@@ -111,8 +135,13 @@ def _terminate(signum, frame):
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the `cpsdiff` console script."""
-    from harness.errors import InputError
+    """Entry point of the `cpsdiff` console script.
+
+    Bad input (UsageError, harness.errors.InputError) and the machine's failures that are not bugs
+    (harness.errors.machine_problem: a full disk, a path the OS refuses, no free SITL instance) are
+    one line on stderr, `cpsdiff COMMAND: error: ...`, exit code 2.
+    """
+    from harness.errors import InputError, machine_problem
 
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -122,11 +151,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except (UsageError, InputError) as exc:
-        print(f"cpsdiff: error: {exc}", file=sys.stderr)
+        print(f"cpsdiff {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("cpsdiff: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:
+        why = machine_problem(exc)
+        if why is None:
+            raise
+        print(f"cpsdiff {args.command}: error: {why}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import re
 import types
 import typing
 from dataclasses import dataclass, field
@@ -20,9 +21,10 @@ from typing import Any, Literal
 
 import yaml
 
+from aircraft.cli_args import MAX_GUST_S, MAX_GUST_START_S, MAX_WIND_MPS, home_problem, seed_problem, shown
 from aircraft.geo import Home, geodetic_from_ned
 from harness.energy import EnergyModel
-from harness.errors import InputError
+from harness.errors import InputError, parse_failure
 from harness.model import Command, Mission, MissionItem
 
 if typing.TYPE_CHECKING:  # heavy run-time modules, imported only where converted
@@ -157,7 +159,8 @@ class Budgets:
                           impact_speed_mps=self.impact_speed_mps, fence_margin_m=self.fence_margin_m)
 
 
-_POSITIONAL = (Command.WAYPOINT, Command.LOITER_TIME, Command.TAKEOFF, Command.LAND)
+# Commands whose lat/lon/alt are a position; the others (RTL, DO_CHANGE_SPEED) carry no location.
+POSITIONAL = frozenset({Command.WAYPOINT, Command.LOITER_TIME, Command.TAKEOFF, Command.LAND})
 _HAS_ALTITUDE = (Command.WAYPOINT, Command.LOITER_TIME, Command.TAKEOFF)
 
 
@@ -198,7 +201,7 @@ class Fence:
         Items at lat = lon = 0 (meaning "here") are not checked for position, LAND not for altitude.
         """
         for i, it in enumerate(mission.items):
-            if it.command not in _POSITIONAL:
+            if it.command not in POSITIONAL:
                 continue
             here = it.lat_deg == 0.0 and it.lon_deg == 0.0
             alt = it.alt_m if it.command in _HAS_ALTITUDE else None
@@ -255,22 +258,14 @@ class Step:
         if self.lat is not None and (self.north is not None or self.east is not None):
             raise FieldError("north" if self.north is not None else "east",
                              "give either lat/lon or north/east, not both")
-        if self.lat is not None and not (-90 <= self.lat <= 90 and -180 <= self.lon <= 180):  # type: ignore[operator]
-            raise FieldError("lat", f"({self.lat}, {self.lon}) is not a valid position")
         if cmd == "TAKEOFF" and self.alt is None:
             raise FieldError("alt", "TAKEOFF needs an altitude (m above home)")
         if cmd == "WAYPOINT" and not self.has_position:
             raise FieldError("north", "WAYPOINT needs a position (lat/lon or north/east)")
         if cmd == "CHANGE_SPEED" and self.speed is None:
             raise FieldError("speed", "CHANGE_SPEED needs a speed (m/s)")
-        if self.alt is not None and not 0 < self.alt <= 10000:
-            raise FieldError("alt", f"must be above 0 m (relative to home), got {self.alt:g}")
-        for name in ("hold", "time"):
-            v = getattr(self, name)
-            if v is not None:
-                _positive(v, name, allow_zero=True)
-        if self.speed is not None:
-            _positive(self.speed, "speed")
+        # the values themselves (ranges, altitudes, holds, speeds) are checked on the built mission,
+        # by mission_problem, the rule every mission that comes in is held to
 
     @property
     def has_position(self) -> bool:
@@ -284,14 +279,14 @@ def hover_item(previous: MissionItem, hold_s: float) -> MissionItem:
 
 
 def build_mission(home: Home, steps: typing.Sequence[Step], name: str = "") -> Mission:
-    """Mission items from steps: north/east to lat/lon around home, HOVER to WAYPOINT + hold, LAND in place.
+    """Mission items from steps, one item per step: north/east to lat/lon around home, HOVER to
+    WAYPOINT + hold, LAND in place.
 
     TAKEOFF and LAND carry the position the vehicle is at (PX4 needs one; ArduPilot ignores it).
-    A mission starts with TAKEOFF; after LAND or RTL only TAKEOFF may follow.
-    FieldError names the step's index (`[i].field`).
+    Only converts: whether the mission can be flown is `mission_problem`'s to say (the Scenario
+    checks every named mission when it is loaded).
     """
     lat, lon, alt = home.lat_deg, home.lon_deg, 0.0
-    airborne = False
     items: list[MissionItem] = []
 
     def where(s: Step) -> tuple[float, float]:
@@ -303,16 +298,11 @@ def build_mission(home: Home, steps: typing.Sequence[Step], name: str = "") -> M
             return la, lo
         return lat, lon
 
-    for i, s in enumerate(steps):
+    for s in steps:
         cmd = s.command
-        if not airborne and cmd not in ("TAKEOFF", "CHANGE_SPEED"):
-            raise FieldError(f"[{i}].command", f"{cmd} while on the ground: a flight starts with TAKEOFF")
-        if airborne and cmd == "TAKEOFF":
-            raise FieldError(f"[{i}].command", "TAKEOFF while airborne (LAND first)")
         if cmd == "TAKEOFF":
             alt = float(s.alt)  # type: ignore[arg-type]
             items.append(MissionItem(Command.TAKEOFF, lat, lon, alt))
-            airborne = True
         elif cmd in ("WAYPOINT", "LOITER_TIME"):
             lat, lon = where(s)
             alt = float(s.alt) if s.alt is not None else alt
@@ -323,17 +313,135 @@ def build_mission(home: Home, steps: typing.Sequence[Step], name: str = "") -> M
         elif cmd == "LAND":
             lat, lon = where(s)
             items.append(MissionItem(Command.LAND, lat, lon, 0.0))
-            alt, airborne = 0.0, False
+            alt = 0.0
         elif cmd == "RTL":
             items.append(MissionItem(Command.RETURN_TO_LAUNCH))
-            lat, lon, alt, airborne = home.lat_deg, home.lon_deg, 0.0, False
+            lat, lon, alt = home.lat_deg, home.lon_deg, 0.0
         elif cmd == "CHANGE_SPEED":
             items.append(MissionItem(Command.DO_CHANGE_SPEED, param1=1.0, param2=float(s.speed), param3=-1.0))  # type: ignore[arg-type]
-    if not items:
-        raise FieldError("", "a mission needs at least one step")
-    if airborne:
-        raise FieldError(f"[{len(steps) - 1}].command", "the mission ends in the air: end it with LAND or RTL")
     return Mission(tuple(items), name=name)
+
+
+# -- the mission rule ----------------------------------------------------------------------------
+# One rule for every mission that comes in from outside: a scenario's named missions (checked when
+# the scenario loads) and mission files (harness/missionfile.py, `cpsdiff fly --mission-file`).
+MAX_ITEMS = 700          # the most items the built-in autopilots hold (sitl/mission_protocol.py MAX_ITEMS)
+MAX_HOLD_S = 3600.0      # WAYPOINT hold and LOITER_TIME time, as the search's space.delay_s
+MAX_ALT_M = 1000.0       # altitude above home when no fence altitude range (fence.alt_m) limits it
+MAX_SPEED_MPS = 30.0     # DO_CHANGE_SPEED: more than either family's copter flies (they clamp lower)
+_ITEM_NUMBERS = ("lat_deg", "lon_deg", "alt_m", "param1", "param2", "param3", "param4")
+_GROUNDED_BY = (Command.LAND, Command.RETURN_TO_LAUNCH)
+
+
+@dataclass(frozen=True)
+class MissionProblem:
+    """Why a mission cannot be flown: the item (0-based; None = the mission as a whole), the
+    MissionItem field at fault ("command", "lat_deg", "lon_deg", "alt_m", "param1".."param4", or "")
+    and the problem. Each way a mission comes in names the field its own way (YAML step field,
+    `.plan` JSON path, `.waypoints` line and column)."""
+
+    index: int | None
+    field: str
+    problem: str
+
+
+def command_problem(value: Any) -> str | None:
+    """Why `value` is not the number of a command cpsdiff flies (a whole number, one of Command), or None."""
+    known = ", ".join(f"{c.name} {c.value}" for c in Command)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return f"expected a command number, got {shown(value)} (supported: {known})"
+    if isinstance(value, float) and not value.is_integer():
+        return f"{shown(value)} is not a whole command number (supported: {known})"
+    if int(value) not in Command._value2member_map_:
+        return f"unsupported command {shown(value)} (supported: {known})"
+    return None
+
+
+def _item_problem(it: MissionItem, max_alt_m: float | None) -> tuple[str, str] | None:
+    """(field, problem) for the first value of one item that cannot be flown, or None.
+
+    NaN (JSON null, "unset") is accepted where MAVLink reads it as unset (yaw, radii, the position
+    of RTL and DO_CHANGE_SPEED); the values a command flies by must be real numbers.
+    """
+    if why := command_problem(it.command):
+        return "command", why
+    cmd = Command(int(it.command))
+    for name in _ITEM_NUMBERS:
+        v = getattr(it, name)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            return name, f"expected a number, got {shown(v)}"
+        if math.isinf(v):
+            return name, f"{v} is not a finite number"
+    if cmd in POSITIONAL:
+        for name, limit, what in (("lat_deg", 90.0, "latitude"), ("lon_deg", 180.0, "longitude")):
+            v = getattr(it, name)
+            if not -limit <= v <= limit:
+                return name, f"{v!r} is not a valid coordinate ({what} -{limit:g} .. {limit:g})"
+        alt = it.alt_m
+        if math.isnan(alt):
+            return "alt_m", "nan is not a valid altitude"
+        if cmd in _HAS_ALTITUDE and not alt > 0.0:
+            return "alt_m", f"alt {alt:g} m must be above 0 m (altitudes are above home)"
+        if cmd in _HAS_ALTITUDE and max_alt_m is not None and alt > max_alt_m:
+            return "alt_m", (f"alt {alt:g} m is above {max_alt_m:g} m (altitudes are above home; "
+                             "a scenario's fence.alt_m sets another ceiling)")
+    if cmd in (Command.WAYPOINT, Command.LOITER_TIME):
+        what, hold = ("hold" if cmd == Command.WAYPOINT else "loiter time"), it.param1
+        if math.isnan(hold):
+            return "param1", f"{what} is not a number (nan)"
+        if hold < 0.0:
+            return "param1", f"{what} {hold:g} s is negative"
+        if hold > MAX_HOLD_S:
+            return "param1", f"{what} {hold:g} s is above {MAX_HOLD_S:g} s"
+    if cmd == Command.DO_CHANGE_SPEED and not 0.0 < it.param2 <= MAX_SPEED_MPS:
+        return "param2", f"speed {it.param2:g} m/s is outside (0, {MAX_SPEED_MPS:g}] m/s"
+    return None
+
+
+def mission_problem(mission: Mission, max_alt_m: float | None = MAX_ALT_M) -> MissionProblem | None:
+    """Why `mission` cannot be flown, or None: the one rule for missions that come in from outside.
+
+    1..MAX_ITEMS items; the first is TAKEOFF and the last LAND or RTL (so at least 2), nothing but
+    TAKEOFF (or DO_CHANGE_SPEED) on the ground and no TAKEOFF in the air; supported whole command
+    numbers; finite values, coordinates in range, altitudes of TAKEOFF / WAYPOINT / LOITER_TIME above
+    0 and at most `max_alt_m` (None: a fence checks them, Scenario.fence_contains), holds 0..MAX_HOLD_S,
+    speeds in (0, MAX_SPEED_MPS]. The first problem in item order is the one reported.
+    """
+    items = mission.items
+    if not items:
+        return MissionProblem(None, "", "empty mission: a mission needs at least TAKEOFF and LAND")
+    if len(items) > MAX_ITEMS:
+        return MissionProblem(None, "", f"{len(items)} items: at most {MAX_ITEMS} (what the built-in autopilots hold)")
+    airborne = False
+    for i, it in enumerate(items):
+        if bad := _item_problem(it, max_alt_m):
+            return MissionProblem(i, *bad)
+        cmd = Command(int(it.command))
+        if not airborne and cmd != Command.TAKEOFF and (i == 0 or cmd != Command.DO_CHANGE_SPEED):
+            start = "a mission" if i == 0 else "a flight"
+            return MissionProblem(i, "command", f"{cmd.name} while on the ground: {start} starts with TAKEOFF")
+        if airborne and cmd == Command.TAKEOFF:
+            return MissionProblem(i, "command", "TAKEOFF while airborne (LAND first)")
+        airborne = cmd == Command.TAKEOFF or (airborne and cmd not in _GROUNDED_BY)
+    last = Command(int(items[-1].command))
+    if airborne:
+        return MissionProblem(len(items) - 1, "command", "the mission ends in the air: end it with LAND or RTL")
+    if last not in _GROUNDED_BY:
+        return MissionProblem(len(items) - 1, "command", f"{last.name} after the last landing: a mission ends with "
+                                                         "LAND or RTL")
+    return None
+
+
+def _step_field(steps: typing.Sequence[Step], problem: MissionProblem) -> str:
+    """The YAML field (`[i].hold`) of a scenario mission's step a MissionProblem points at (one item per step)."""
+    if problem.index is None:
+        return ""
+    s = steps[problem.index]
+    by_position = s.lat is not None
+    name = {"lat_deg": "lat" if by_position else "north", "lon_deg": "lon" if by_position else "east",
+            "alt_m": "alt", "param1": "time" if s.command in ("LOITER_TIME", "HOVER") else "hold",
+            "param2": "speed"}.get(problem.field, "command")
+    return f"[{problem.index}].{name}"
 
 
 # -- the search space ----------------------------------------------------------------------------
@@ -432,7 +540,7 @@ class WindSpace:
 
     def __post_init__(self) -> None:
         self.direction_deg.within(0.0, 360.0, "direction_deg")
-        self.speed_mps.within(0.0, 50.0, "speed_mps")
+        self.speed_mps.within(0.0, MAX_WIND_MPS, "speed_mps")      # the limits of --wind (aircraft/cli_args.py)
 
 
 @dataclass(frozen=True)
@@ -445,10 +553,12 @@ class GustSpace:
     start_s: Range = field(default_factory=lambda: Range(0.0, 60.0))
 
     def __post_init__(self) -> None:
-        self.direction_deg.within(0.0, 360.0, "direction_deg")
-        self.speed_mps.within(0.0, 50.0, "speed_mps")
-        self.duration_s.within(0.0, 3600.0, "duration_s")
-        self.start_s.within(0.0, 86400.0, "start_s")
+        self.direction_deg.within(0.0, 360.0, "direction_deg")   # the limits of --gust (aircraft/cli_args.py)
+        self.speed_mps.within(0.0, MAX_WIND_MPS, "speed_mps")
+        self.duration_s.within(0.0, MAX_GUST_S, "duration_s")
+        if not self.duration_s.min > 0.0:
+            raise FieldError("duration_s", f"min {self.duration_s.min:g} s: a gust lasts more than 0 s")
+        self.start_s.within(0.0, MAX_GUST_START_S, "start_s")
 
 
 @dataclass(frozen=True)
@@ -528,8 +638,8 @@ class SearchDefaults:
             raise FieldError("iterations", f"must be at least 1, got {self.iterations}")
         if self.workers < 1:
             raise FieldError("workers", f"must be at least 1, got {self.workers}")
-        if self.seed is not None and self.seed < 0:
-            raise FieldError("seed", f"must be 0 or more, got {self.seed}")
+        if self.seed is not None and (why := seed_problem(self.seed)):
+            raise FieldError("seed", why)
 
 
 @dataclass(frozen=True)
@@ -550,15 +660,12 @@ class Scenario:
     text: str = _no_yaml("")  # the file's text (stored with each campaign)
 
     def __post_init__(self) -> None:
-        if self.seed < 0:
-            raise FieldError("seed", f"must be 0 or more, got {self.seed}")
+        if why := seed_problem(self.seed):
+            raise FieldError("seed", why)
         for name, steps in self.missions.items():
-            if not steps:
-                raise FieldError(f"missions.{name}", "empty mission")
-            try:
-                build_mission(self.home, steps, name)
-            except FieldError as exc:
-                raise FieldError(f"missions.{name}{exc.field}", exc.problem) from None
+            problem = mission_problem(build_mission(self.home, steps, name), self.mission_alt_limit)
+            if problem is not None:
+                raise FieldError(f"missions.{name}{_step_field(steps, problem)}", problem.problem)
         if self.space is not None:
             for name in ("lat_deg", "lon_deg", "alt_m"):
                 if getattr(self.fence, name) is None:
@@ -566,6 +673,12 @@ class Scenario:
             why = self.fence.point_outside(self.home.lat_deg, self.home.lon_deg, None)
             if why:
                 raise FieldError("home", f"the home position is outside the fence: {why}")
+
+    @property
+    def mission_alt_limit(self) -> float | None:
+        """The ceiling mission_problem holds this scenario's missions to: None when fence.alt_m is given
+        (fence_contains checks them against it), else MAX_ALT_M."""
+        return None if self.fence.alt_m is not None else MAX_ALT_M
 
     @property
     def search_seed(self) -> int:
@@ -605,6 +718,36 @@ def _construct_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: b
 
 _UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
 
+MAX_YAML_DEPTH = 64      # nested lists and mappings; a scenario needs about 6
+_EVENTS = getattr(yaml, "CSafeLoader", yaml.SafeLoader)     # LibYAML's parser when PyYAML was built with it
+
+
+class _TooDeep(Exception):
+    """The YAML nests deeper than MAX_YAML_DEPTH (found from its events, before anything is built)."""
+
+
+def _load_yaml(text: str) -> Any:
+    """yaml.load with duplicate keys refused and the nesting depth checked first.
+
+    PyYAML builds nested nodes recursively (RecursionError a few hundred levels down) and its
+    pure-Python scanner takes seconds over deep flow collections; the event stream is flat, and
+    LibYAML's (when PyYAML has it) is fast, so walking it refuses such a file at once.
+    """
+    depth = 0
+    try:
+        for event in yaml.parse(text, Loader=_EVENTS):
+            if isinstance(event, yaml.CollectionStartEvent):
+                depth += 1
+                if depth > MAX_YAML_DEPTH:
+                    raise _TooDeep()
+            elif isinstance(event, yaml.CollectionEndEvent):
+                depth -= 1
+    except yaml.YAMLError as exc:
+        if "nesting depth" in str(exc):          # LibYAML's own limit (1000 levels)
+            raise _TooDeep() from None
+        # any other problem: yaml.load below reports it, with its line
+    return yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+
 
 class _Bad(Exception):
     """A decoding problem at a dotted path."""
@@ -627,7 +770,13 @@ def _join(path: str, name: str) -> str:
 
 
 def _show(value: Any) -> str:
-    text = repr(value) if isinstance(value, str) else yaml.safe_dump(value, default_flow_style=True).strip()
+    if isinstance(value, str):
+        text = repr(value)
+    else:
+        try:
+            text = yaml.safe_dump(value, default_flow_style=True).strip()
+        except (RecursionError, ValueError):            # nested too deeply, or a 5000-digit integer
+            text = "a value nested too deeply" if isinstance(value, (list, dict)) else shown(value)
     return text if len(text) <= 40 else text[:37] + "..."
 
 
@@ -654,19 +803,36 @@ def _describe(tp: Any) -> str:
     return str(tp)
 
 
+def _number_hint(text: str) -> str:
+    """Why text that looks like a number is text to YAML, and how to write it (appended to the error).
+
+    PyYAML (YAML 1.1) reads a float only with a decimal point and, with an exponent, a signed
+    one: `1.0e+3` is a number, `1e3`, `1.0e3` and `1e+3` are text.
+    """
+    try:
+        x = float(text)
+    except ValueError:
+        return ""
+    if not math.isfinite(x):
+        return " (not a finite number)"
+    m = re.fullmatch(r"\s*([-+]?)(\d*)(?:\.(\d*))?[eE]([-+]?)(\d+)\s*", text)
+    if m:
+        sign, whole, frac, esign, exp = m.groups()
+        return f" (YAML reads it as text: write {sign}{whole or '0'}.{frac or '0'}e{esign or '+'}{exp})"
+    return " (YAML reads it as text: write the number without quotes)"
+
+
 def _number(value: Any, path: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        hint = ""
-        if isinstance(value, str):
-            try:
-                float(value)
-                hint = " (YAML reads it as text: write it with a decimal point, e.g. 1.0e3)"
-            except ValueError:
-                pass
+        hint = _number_hint(value) if isinstance(value, str) else ""
         raise _Shape(path, f"expected a number, got {_show(value)}{hint}")
-    if not math.isfinite(value):
+    try:
+        x = float(value)
+    except OverflowError:
+        raise _Bad(path, f"{shown(value)} is too large for a number") from None
+    if not math.isfinite(x):
         raise _Bad(path, f"must be finite, got {value}")
-    return float(value)
+    return x
 
 
 def _decode(tp: Any, value: Any, path: str) -> Any:
@@ -794,10 +960,9 @@ def _decode_home(value: Any, path: str) -> Home:
         if k not in value:
             raise _Bad(_join(path, k), "missing (required: home needs lat, lon and alt)")
     lat, lon, alt = (_number(value[k], _join(path, k)) for k in ("lat", "lon", "alt"))
-    if not -90 <= lat <= 90:
-        raise _Bad(_join(path, "lat"), f"{lat:g} is outside [-90, 90]")
-    if not -180 <= lon <= 180:
-        raise _Bad(_join(path, "lon"), f"{lon:g} is outside [-180, 180]")
+    bad = home_problem(lat, lon, alt)
+    if bad:
+        raise _Bad(_join(path, bad[0]), bad[1])
     return Home(lat, lon, alt)
 
 
@@ -813,17 +978,24 @@ def scenario_from_dict(data: Any, source: str = "<scenario>", text: str = "") ->
         sc = _decode(Scenario, data, "")
     except _Bad as bad:
         raise InputError.at(source, bad.path, bad.problem) from None
+    except RecursionError:
+        raise InputError.at(source, "", "nested too deeply to be a scenario") from None
     return dataclasses.replace(sc, source=source, text=text)
 
 
 def load_scenario_text(text: str, source: str = "<scenario>") -> Scenario:
     """Parse scenario YAML text (`source` names it in errors)."""
     try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+        data = _load_yaml(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         problem = getattr(exc, "problem", None) or str(exc)
         raise InputError.at(source, "yaml", str(problem), line=mark.line + 1 if mark else None) from None
+    except (_TooDeep, RecursionError):
+        raise InputError.at(source, "yaml", f"nested too deeply (more than {MAX_YAML_DEPTH} levels of lists "
+                                            "or mappings)") from None
+    except ValueError as exc:                           # PyYAML's int(): more than 4300 digits
+        raise InputError.at(source, "yaml", parse_failure(exc)) from None
     return scenario_from_dict(data, source, text)
 
 
@@ -856,9 +1028,9 @@ def absolute_spec(text: str) -> str:
 def with_controllers(text: str, controllers: dict[str, str], source: str = "<scenario>") -> str:
     """Scenario YAML text whose `controllers` section is replaced by the given SPECs (absolute paths)."""
     try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
-    except yaml.YAMLError:
-        return text                      # load_scenario_text reports the syntax error with its line
+        data = _load_yaml(text)
+    except (yaml.YAMLError, _TooDeep, RecursionError, ValueError):
+        return text                      # load_scenario_text reports the error (with its line)
     if not isinstance(data, dict):
         return text
     section = data.get("controllers")

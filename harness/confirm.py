@@ -26,7 +26,7 @@ import math
 import shutil
 import statistics
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -47,6 +47,7 @@ class Finding:
     original_diff: float | None
     diffs: list[float | None] = field(default_factory=list)   # one per repeat (None: a run failed)
     statuses: list[str] = field(default_factory=list)          # pair status per repeat
+    native_logs: list[str] = field(default_factory=list)       # the re-flights' PX4 ULog / ArduCopter .BIN files
 
     @property
     def ok(self) -> list[float]:
@@ -91,7 +92,8 @@ class Finding:
         return {"campaign": self.campaign, "campaign_id": self.campaign_id, "algorithm": self.algorithm,
                 "idx": self.idx, "original_diff": _num(self.original_diff), "repeats": self.repeats,
                 "diffs": [_num(d) for d in self.diffs], "statuses": self.statuses, "failed": self.failed,
-                "mean": _num(self.mean), "std": _num(self.std), "min": _num(self.min), "max": _num(self.max)}
+                "mean": _num(self.mean), "std": _num(self.std), "min": _num(self.min), "max": _num(self.max),
+                "native_logs": self.native_logs}
 
 
 def _num(x: float | None) -> float | str | None:
@@ -121,6 +123,10 @@ def findings(store, campaign_id: int) -> list[Finding]:
             f = by_idx[sc.idx] = Finding(camp.id, camp.name, camp.algorithm, sc.idx, None if se is None else se.diff)
         f.diffs.append(sc.diff)
         f.statuses.append(_pair_status(sc.evaluation))
+        for side, rel in (("a", sc.log_dir_a), ("b", sc.log_dir_b)):
+            run = getattr(sc.evaluation, side)
+            base = Path(rel) if Path(rel).is_absolute() else store.path.resolve().parent / rel
+            f.native_logs += [str(base / p) for p in run.native_logs]
     def rank(f: Finding) -> float:
         x = f.mean if f.mean is not None else f.original_diff
         return x if x is not None else -math.inf
@@ -173,8 +179,10 @@ def confirm_campaign(db, campaign: int | str, top_k: int | None = None, repeats:
                 if own:
                     try:
                         fits = (MAX_INSTANCE + 1 - instance_base) // INSTANCES_PER_WORKER   # flown on this machine
-                        executor = LocalExecutor(max(1, min(workers, len(todo), fits)),
-                                                 FlightSetup.from_scenario(scenario), instance_base=instance_base)
+                        # confirmed findings keep the autopilots' own logs (PX4 ULog, ArduCopter .BIN)
+                        setup = replace(FlightSetup.from_scenario(scenario), native_logs=True)
+                        executor = LocalExecutor(max(1, min(workers, len(todo), fits)), setup,
+                                                 instance_base=instance_base)
                     except ValueError as exc:
                         raise InputError(f"--workers: {exc}") from None
                 jobs, where = [], {}

@@ -29,6 +29,7 @@ class Dialect:
     modes: dict[str, tuple[int, int]] = field(default_factory=dict)   # name -> (DO_SET_MODE p2, p3)
     storage: str = "float32"             # how items are held: "float32" (PX4) or "ardupilot" (cm, whole s)
     prearm_health_only: bool = False     # PX4 sets SYS_STATUS' pre-arm health bit without its present bit
+    param_bytewise: bool = False         # PX4 puts an integer parameter's bits in PARAM_VALUE's float (ArduPilot casts)
 
     def held(self, item: MissionItem) -> MissionItem:
         """The item as this family stores (and flies) it: what a read-back returns and what is flown.
@@ -94,7 +95,7 @@ PX4 = Dialect(
     modes={"MANUAL": (1, 0), "ALTCTL": (2, 0), "POSCTL": (3, 0), "ACRO": (5, 0), "OFFBOARD": (6, 0),
            "STABILIZED": (7, 0), "AUTO.READY": (4, 1), "AUTO.TAKEOFF": (4, 2), "AUTO.LOITER": (4, 3),
            "AUTO.MISSION": (4, 4), "AUTO.RTL": (4, 5), "AUTO.LAND": (4, 6)},
-    storage="float32", prearm_health_only=True,
+    storage="float32", prearm_health_only=True, param_bytewise=True,
 )
 
 

@@ -61,6 +61,7 @@ class FlightSetup:
     fence: object              # harness.config.Fence
     seed: int = 0
     speedup: float = 0.0
+    native_logs: bool = False  # the autopilots' own logs for every run (off in campaigns: 27 MB a PX4 flight)
 
     @classmethod
     def from_scenario(cls, scenario, seed: int | None = None) -> "FlightSetup":
@@ -77,7 +78,8 @@ class FlightSetup:
         from harness.run import RunOptions
 
         return RunOptions(budgets=self.budgets.to_watchdog(inp.mission, self.home), energy=self.energy,
-                          fence=self.fence.to_watchdog(), seed=self.seed, speedup=self.speedup)
+                          fence=self.fence.to_watchdog(), seed=self.seed, speedup=self.speedup,
+                          native_logs=self.native_logs)
 
     def fly(self, job: Job, pool: InstancePool | None = None) -> Evaluation:
         """Fly the job's input on both controllers (real SITL processes) and return the evaluation."""

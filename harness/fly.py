@@ -7,6 +7,7 @@ import os
 import sys
 import time
 from dataclasses import replace
+from typing import Callable
 
 from harness.errors import InputError
 from harness.model import Evaluation, Gust, Input, Mission, Status, Wind
@@ -27,29 +28,49 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--repeats", type=int, default=1, metavar="R",
                    help="fly the same input R times (folders OUT/1..R) and report each figure's mean and spread: "
                         "a real autopilot is not bit-reproducible")
+    p.add_argument("--native-logs", action=argparse.BooleanOptionalAction, default=True,
+                   help="keep the autopilots' own logs (PX4 ULog, ArduCopter DataFlash .BIN; default: on)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.add_argument("--viz", nargs="+", metavar=("MODE", "FILE"),
                    help="Rerun view: live (spawn the viewer) | serve [KEEP_S] (gRPC + web viewer; keep serving "
                         "KEEP_S s after the run, default until Ctrl-C) | save FILE.rrd")
 
 
-def _numbers(text: str, n: int, flag: str) -> list[float]:
-    parts = text.split(",")
+def _numbers(text: str, flag: str, parse: Callable[[str], list[float]]) -> list[float]:
+    """`parse(text)` (aircraft/cli_args.py: the same rule as `cpsdiff sitl --wind`), or InputError naming the flag."""
     try:
-        values = [float(x) for x in parts]
-    except ValueError:
-        raise InputError(f"{flag}: {text!r} is not {n} comma-separated numbers") from None
-    if len(values) != n:
-        raise InputError(f"{flag}: expected {n} comma-separated numbers, got {len(values)}")
-    return values
+        return parse(text)
+    except ValueError as exc:
+        raise InputError(f"{flag}: {exc}") from None
+
+
+def check_arguments(args: argparse.Namespace) -> None:
+    """InputError (one line naming the flag) for a --seed, --speedup or --out that cannot be used,
+    before anything is loaded or started (resolve_input checks --wind and --gust)."""
+    from aircraft.cli_args import seed_problem, speedup_problem
+    from harness.errors import path_problem
+
+    seed = getattr(args, "seed", None)
+    if seed is not None and (why := seed_problem(seed)):
+        raise InputError(f"--seed: {why}")
+    if why := speedup_problem(getattr(args, "speedup", 0.0)):
+        raise InputError(f"--speedup: {why}")
+    out = getattr(args, "out", None)
+    if why := path_problem(out or "runs", folder=True):
+        raise InputError(f"--out {out or 'runs (the default)'}: {why}")
 
 
 def resolve_input(args: argparse.Namespace, scenario) -> tuple[Input, str]:
-    """The mission (from the scenario or a file) and wind to fly, and a name for it."""
+    """The mission (from the scenario or a file) and wind to fly, and a name for it.
+
+    A mission file is held to the rule of the scenario's own missions (harness.config.mission_problem,
+    with the scenario's altitude ceiling) and then to its fence.
+    """
+    from aircraft.cli_args import parse_gust, parse_wind
     from harness.missionfile import load_mission
 
     if args.mission_file:
-        mission, _home = load_mission(args.mission_file)
+        mission, _home = load_mission(args.mission_file, scenario.mission_alt_limit)
         name = os.path.splitext(os.path.basename(args.mission_file))[0]
         mission = Mission(mission.items, name)
     else:
@@ -63,10 +84,10 @@ def resolve_input(args: argparse.Namespace, scenario) -> tuple[Input, str]:
         mission = scenario.mission(name)
     wind = Wind()
     if args.wind:
-        d, s = _numbers(args.wind, 2, "--wind")
+        d, s = _numbers(args.wind, "--wind", parse_wind)
         wind = Wind(d, s)
     if args.gust:
-        gd, gs, dur, start = _numbers(args.gust, 4, "--gust")
+        gd, gs, dur, start = _numbers(args.gust, "--gust", parse_gust)
         wind = replace(wind, gust=Gust(gd, gs, dur, start))
     outside = scenario.fence_contains(mission)
     if outside:
@@ -79,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
     from harness.launch import parse_spec
     from harness.run import RunOptions, fly_pair
 
+    check_arguments(args)
     scenario = load_scenario(args.scenario)
     inp, name = resolve_input(args, scenario)
     spec_a = parse_spec(args.spec_a or scenario.controllers.a, "--a" if args.spec_a else f"{scenario.source}: controllers.a")
@@ -91,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--repeats: one flight at a time with --viz")
     opts = RunOptions(budgets=scenario.budgets.to_watchdog(inp.mission, scenario.home), energy=scenario.energy,
                       fence=scenario.fence.to_watchdog(), seed=scenario.seed if args.seed is None else args.seed,
-                      speedup=args.speedup)
+                      speedup=args.speedup, native_logs=getattr(args, "native_logs", True))
     viz = None
     if args.viz:
         from harness.viz import open_viz
@@ -175,7 +197,7 @@ def evaluation_json(ev: Evaluation, logs: str) -> dict:
                 "consumed_mah": r.consumed_mah, "pack_pct": r.pack_pct, "flight_time_s": r.flight_time_s,
                 "distance_m": r.distance_m, "mean_current_a": r.mean_current_a, "peak_current_a": r.peak_current_a,
                 "per_item_mah": r.per_item_mah, "sample_gaps": r.sample_gaps, "wall_s": r.wall_s,
-                "held_items": r.held_items}
+                "held_items": r.held_items, "native_logs": r.native_logs}
     return {"a": side(ev.a), "b": side(ev.b), "diff": ev.diff, "wall_s": ev.wall_s, "logs": os.path.abspath(logs)}
 
 

@@ -8,10 +8,12 @@ records a trace for plots, and asks the watchdog after every batch of messages.
 from __future__ import annotations
 
 import math
+import struct
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
+import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from aircraft.geo import Home, ned_from_geodetic
@@ -36,6 +38,9 @@ ARM_BUDGET_S = 60.0            # arming refused while the estimator settles ("Ne
 START_BUDGET_S = 30.0          # PX4 refuses MISSION_START until it has checked the new mission: retry
 RETRY_EVERY_S = 1.0            # between two attempts of a refused arm / mission start (protocol clock)
 WAIT_STEP_S = 0.25             # gate step while only waiting (readiness, between retries): fewer holds
+_INT_PARAM_TYPES = (1, 2, 3, 4, 5, 6)   # MAV_PARAM_TYPE_UINT8 .. INT32
+LANDED_IN_AIR = 2              # EXTENDED_SYS_STATE.landed_state MAV_LANDED_STATE_IN_AIR
+DISARM_IN_AIR_M = 2.0          # a disarm this high above home (estimated) is one in the air
 SEND_SETTLE_S = 0.005          # wall time between a send and the next gate step (see pump)
 SETTLE_STEP_S = 1.0            # gate step while waiting for the family's start time (nothing to decide)
 SERVO_INTERVAL_US = 20_000     # ask for SERVO_OUTPUT_RAW at 50 Hz (PX4 sends 1 Hz until asked)
@@ -130,11 +135,15 @@ class GroundStation:
         self.arming = False                   # start_mission began: the flight window opens at the armed HEARTBEAT
         self.flight_started = False
         self.start_sim_s: float | None = None  # the vehicle clock at the armed HEARTBEAT that opened the flight
+        self.mission_count = 0                 # items of the uploaded mission (without ArduPilot's home)
+        self.furthest_index = -1               # the furthest mission item current or reached during the flight
+        self.disarmed_at: tuple[float, int, int] | None = None   # (altitude m, landed_state, furthest item)
         self.end_sim_s: float | None = None   # the vehicle clock at the disarm that ended the flight
         self._servo_wrap = 0
         self._servo_last = -1
         self._sent_at_step = 0
         self._acks: list = []
+        self._params: dict[str, float] = {}
         self._mission_msgs: list = []
         self.listeners: list[Callable[[object], None]] = []
 
@@ -226,6 +235,7 @@ class GroundStation:
                 # are not part of it (otherwise the window's end would depend on batch timing).
                 self.recording = False
                 self.end_sim_s = v.sim_s
+                self.disarmed_at = (v.rel_alt_m, v.landed_state, self.furthest_index)
             v.armed = armed
             v.custom_mode = m.custom_mode
             v.mode = self.dialect.mode_name(m.custom_mode) if self.dialect else ""
@@ -250,9 +260,12 @@ class GroundStation:
             v.landed_state = m.landed_state
         elif t == "MISSION_CURRENT":
             v.mission_seq, v.mission_state = m.seq, getattr(m, "mission_state", 0)
+            if self.recording and self.dialect is not None:
+                self.furthest_index = max(self.furthest_index, self.dialect.index_of_seq(m.seq))
         elif t == "MISSION_ITEM_REACHED":
             if self.recording and self.dialect is not None:
                 index = self.dialect.index_of_seq(m.seq)
+                self.furthest_index = max(self.furthest_index, index)
                 if index > self.item_index:
                     self.energy.mark_item(index, self._servo_last if self._servo_last >= 0 else None)
                     self.item_index = index
@@ -261,6 +274,13 @@ class GroundStation:
             v.texts.append(text.rstrip("\x00"))
         elif t == "COMMAND_ACK":
             self._acks.append(m)
+        elif t == "PARAM_VALUE":
+            name = m.param_id if isinstance(m.param_id, str) else m.param_id.decode(errors="replace")
+            name = name.rstrip("\x00")
+            value = m.param_value
+            if self.dialect is not None and self.dialect.param_bytewise and m.param_type in _INT_PARAM_TYPES:
+                value = float(struct.unpack("<i", struct.pack("<f", value))[0])    # PX4: int bits in the float
+            self._params[name] = float(value)
         elif t.startswith("UNKNOWN_") and m.get_msgId() == EVENT_MSG_ID:
             ev = decode_event(payload_of(m.get_msgbuf()), self.events)
             if ev is not None:
@@ -419,6 +439,32 @@ class GroundStation:
     def _last_text(self) -> str:
         return self.view.texts[-1] if self.view.texts else "no reason given"
 
+    # ------------------------------------------------------------------ parameters
+    def read_param(self, name: str, retries: int = 2) -> float | None:
+        """PARAM_REQUEST_READ by name; the value (decoded the family's way), or None if never answered."""
+        for _ in range(retries + 1):
+            self._params.pop(name, None)
+            self.link.send(mavlink.MAVLink_param_request_read_message(*self.target, name.encode(), -1))
+            deadline = self.now() + COMMAND_TIMEOUT_S
+            while self.now() < deadline and name not in self._params:
+                self.pump(0.02)
+            if name in self._params:
+                return self._params[name]
+        return None
+
+    def check_params(self, params: Sequence[tuple[str, float]]) -> None:
+        """Read every SPEC override back after boot: a name the autopilot does not have, or another value, is
+        `rejected` naming the parameter (ArduCopter ignores an unknown name without a word, and a
+        comparison with a parameter that never took is a lie: WP_SPD on a release that calls it
+        WPNAV_SPEED flies at the default speed)."""
+        for name, want in params:
+            got = self.read_param(name)
+            if got is None:
+                raise FlightError(Status.REJECTED, f"parameter {name}: the autopilot has no such parameter "
+                                  f"(no PARAM_VALUE in reply to PARAM_REQUEST_READ)")
+            if not _close(float(np.float32(want)), float(np.float32(got)), 1e-6 * max(1.0, abs(want))):
+                raise FlightError(Status.REJECTED, f"parameter {name}: set to {want:g}, the autopilot holds {got:g}")
+
     # ------------------------------------------------------------------ missions
     def upload(self, items: Sequence[MissionItem], home: Home) -> None:
         """Upload with MISSION_COUNT / MISSION_REQUEST(_INT) / MISSION_ITEM_INT / MISSION_ACK and retries.
@@ -427,6 +473,7 @@ class GroundStation:
         """
         assert self.dialect is not None
         msgs = mission_messages(items, home, self.dialect, self.target)
+        self.mission_count = len(items)
         count = mavlink.MAVLink_mission_count_message(*self.target, len(msgs), 0)
         self._mission_msgs.clear()
         last = count
@@ -548,6 +595,9 @@ class GroundStation:
             self._until_accepted("MISSION_START", mavlink.MAV_CMD_MISSION_START, (0, 0), START_BUDGET_S)
         else:                                     # PX4: MISSION_START switches to AUTO.MISSION and arms
             self._until_accepted("MISSION_START", mavlink.MAV_CMD_MISSION_START, (0, 0), START_BUDGET_S)
+            # accepted means arming now: the window opens here, not at the next 1 Hz HEARTBEAT, so no
+            # sample of the spin-up depends on when that HEARTBEAT falls
+            self._open_window()
             try:
                 self.wait_for(lambda: self.view.armed, 3.0, "arming by MISSION_START")
             except FlightError:
@@ -558,17 +608,22 @@ class GroundStation:
         self.clock.release()
 
     def watch(self) -> None:
-        """Pump until the vehicle has landed and disarmed after the mission (the watchdog ends it otherwise)."""
-        def done() -> bool:
-            v = self.view
-            return not v.armed and v.landed_state in (0, 1) and self._was_airborne
-        self._was_airborne = False
+        """Pump until the vehicle disarms after the mission (the watchdog ends it otherwise), then judge the end.
 
-        def track() -> bool:
-            if self.view.rel_alt_m > 1.0 or self.view.landed_state in (2, 3, 4):
-                self._was_airborne = True
-            return done()
-        self.wait_for(track, 1e9, "landing")
+        A run is ok only if the vehicle disarmed on the ground after the mission's last item had
+        begun. A disarm in the air (a force-disarm, a failsafe, a motor cut) ends it `crashed` with
+        the altitude in the reason: a vehicle that falls out of the sky must never look like a
+        frugal flight. A disarm on the ground before the last item ends it `aborted`.
+        """
+        self.wait_for(lambda: self.disarmed_at is not None, 1e9, "the disarm after the mission")
+        alt, landed, furthest = self.disarmed_at
+        n = self.mission_count
+        where = f"mission item {max(furthest, 0)} of {n} (0-based)"
+        if landed == LANDED_IN_AIR or alt > DISARM_IN_AIR_M:
+            raise FlightError(Status.CRASHED, f"disarmed in the air at {alt:.1f} m above home, {where}")
+        if n and furthest < n - 1:
+            raise FlightError(Status.ABORTED, f"disarmed on the ground before the mission's last item, at {where}: "
+                              f"{self._last_text()}")
 
 
 def _close(a: float, b: float, tol: float) -> bool:

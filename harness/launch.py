@@ -35,6 +35,7 @@ ends every group: SIGTERM, then SIGKILL after a grace period.
 """
 from __future__ import annotations
 
+import fcntl
 import math
 import os
 import re
@@ -42,9 +43,12 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Sequence
 from urllib.parse import parse_qsl
 
 from aircraft.geo import Home
@@ -133,9 +137,14 @@ def parse_spec(text: str, where: str = "controller") -> ControllerSpec:
             options.append(("params" if name == "defaults" else name, value))
             continue
         try:
-            params.append((name, float(value)))
+            number = float(value)
         except ValueError:
             raise InputError(f"{where}: parameter {name}={value!r} is not a number") from None
+        if not math.isfinite(number):
+            raise InputError(f"{where}: parameter {name}={value!r} is not a finite number")
+        if not re.fullmatch(r"[A-Z][A-Z0-9_]{0,15}", name):
+            raise InputError(f"{where}: {name!r} is not a parameter name (upper case, at most 16 characters)")
+        params.append((name, number))
     opts = dict(options)
     if opts.get("gate", "1") not in ("0", "1"):
         raise InputError(f"{where}: gate={opts['gate']!r}: expected 1 (hold the clock during set-up) or 0")
@@ -158,7 +167,8 @@ def parse_spec(text: str, where: str = "controller") -> ControllerSpec:
                 except ValueError:
                     raise InputError(f"{where}: speedup={opts['speedup']!r} is not a positive number") from None
         else:
-            px4_build(target, where)
+            build, _ = px4_build(target, where)
+            check_px4_params(build, params, where)
             if "rate" in opts:
                 try:
                     if not 50.0 <= float(opts["rate"]) <= 2000.0:
@@ -253,6 +263,46 @@ def px4_build(path: str, where: str = "controller") -> tuple[str, str]:
     return build, binary
 
 
+def px4_parameter_metadata(build: str) -> dict[str, dict]:
+    """A PX4 build's parameter metadata by name (parameters.json.xz beside bin/ or in etc/extras), {} if absent."""
+    import json
+    import lzma
+    for path in (os.path.join(build, "parameters.json.xz"), os.path.join(build, "etc", "extras", "parameters.json.xz")):
+        try:
+            with lzma.open(path, "rt") as f:
+                return {p["name"]: p for p in json.load(f).get("parameters", []) if "name" in p}
+        except (OSError, ValueError, lzma.LZMAError, TypeError):
+            continue
+    return {}
+
+
+def check_px4_params(build: str, params: Sequence[tuple[str, float]], where: str) -> None:
+    """One line (InputError) for a SPEC parameter this PX4 build does not have or a value outside its range.
+
+    From the build's own metadata (what QGroundControl shows): min/max, the allowed values of an
+    enumeration, whole numbers for integer parameters. Without metadata nothing is checked here;
+    the ground station still reads every override back after boot.
+    """
+    if not params:
+        return
+    meta = px4_parameter_metadata(build)
+    if not meta:
+        return
+    for name, value in params:
+        m = meta.get(name)
+        if m is None:
+            raise InputError(f"{where}: parameter {name}: this PX4 build has no such parameter")
+        lo, hi = m.get("min"), m.get("max")
+        if lo is not None and value < float(lo) or hi is not None and value > float(hi):
+            raise InputError(f"{where}: parameter {name}={value:g} is outside its range {lo}..{hi}"
+                             f"{' ' + m['units'] if m.get('units') else ''}")
+        if m.get("type") == "Int32" and not float(value).is_integer():
+            raise InputError(f"{where}: parameter {name}={value:g}: must be a whole number")
+        allowed = [v.get("value") for v in m.get("values", []) if "value" in v]
+        if allowed and value not in allowed and not m.get("bitmask"):
+            raise InputError(f"{where}: parameter {name}={value:g}: not one of {', '.join(str(a) for a in allowed)}")
+
+
 def px4_private_bin(build: str, binary: str, bin_dir: str) -> str:
     """A private bin/ for one PX4 run: px4 and its px4-<module> command links; returns its px4.
 
@@ -294,6 +344,7 @@ class Launched:
     events: object = None
     stale: list[str] = field(default_factory=list)
     settle_s: float = 0.0      # through the gate, the flight starts at this vehicle time at the earliest
+    lock: int | None = None    # the fd holding this instance's lock (lock_instance), closed by stop()
 
     def dead(self) -> str | None:
         """Why the controller is no longer running (a process exited), or None."""
@@ -336,6 +387,9 @@ class Launched:
                 pass
         for path in self.stale:
             remove_stale_socket(path)
+        if self.lock is not None:
+            os.close(self.lock)
+            self.lock = None
 
 
 SETPRIV = shutil.which("setpriv")
@@ -446,6 +500,7 @@ def builtin_command(spec: ControllerSpec, instance: int, gcs_port: int, seed: in
     """The command line of a built-in SITL process (its physics in-process, or through a bridge)."""
     cmd = [sys.executable, "-m", "sitl", "--autopilot", spec.target, "--instance", str(instance),
            "--gcs", f"udp:127.0.0.1:{gcs_port}", "--seed", str(seed), "--home", _home_arg(home)]
+    cmd += ["--idle-clock", "frozen"]    # physics stops at rest: a flight does not depend on the GCS's pace
     if speedup > 0:
         cmd += ["--speedup", repr(speedup)]
     if spec.physics == "inprocess":
@@ -492,7 +547,7 @@ def arducopter_rate(spec: ControllerSpec) -> float:
 
 
 def arducopter_command(spec: ControllerSpec, instance: int, gcs_port: int, home: Home, workdir: str,
-                       speedup: float = 0.0) -> list[str]:
+                       speedup: float = 0.0, native_logs: bool = True) -> list[str]:
     """`arducopter` for lockstep against the bridge: JSON model, instance ports, clean EEPROM, UDP to the GCS.
 
     Writes the run's override file (the SPEC's ?NAME=value) into `workdir`. --defaults reads the
@@ -500,6 +555,11 @@ def arducopter_command(spec: ControllerSpec, instance: int, gcs_port: int, home:
     the overrides.
     """
     defaults = [str(ARDUCOPTER_PARAMS)]
+    if not native_logs:                # no DataFlash log (a user's params=FILE may still ask for one)
+        quiet = os.path.join(workdir, "nolog.parm")
+        with open(quiet, "w") as f:
+            f.write("# cpsdiff: no DataFlash log for this run (native_logs off)\nLOG_BACKEND_TYPE 0\n")
+        defaults.append(quiet)
     user = spec.option("params")
     if user:
         defaults.append(user)
@@ -517,40 +577,53 @@ def arducopter_command(spec: ControllerSpec, instance: int, gcs_port: int, home:
             "--speedup", repr(pace), "--wipe"]
 
 
-def _px4_param_lines(spec: ControllerSpec) -> list[str]:
-    """`param set NAME VALUE` lines: cpsdiff's PX4 parameters, the SPEC's params=FILE, then ?NAME=value."""
-    lines: list[str] = []
-    files = [str(PX4_PARAMS)] + ([spec.option("params")] if spec.option("params") else [])
-    for path in files:
-        with open(path) as f:
-            for raw in f:
-                line = raw.split("#", 1)[0].strip()
-                if not line:
-                    continue
-                parts = line.split("\t") if "\t" in line else line.split()
-                if len(parts) >= 4 and parts[0].isdigit() and parts[1].isdigit():   # QGC .params row
-                    name, value = parts[2], parts[3]
-                elif len(parts) >= 2:
-                    name, value = parts[0], parts[1]
-                else:
-                    raise InputError(f"{path}: cannot read parameter line {raw.strip()!r} (expected NAME VALUE)")
-                if not re.fullmatch(r"[A-Z][A-Z0-9_]*", name):
-                    raise InputError(f"{path}: {name!r} is not a PX4 parameter name")
-                try:
-                    float(value)
-                except ValueError:
-                    raise InputError(f"{path}: {name} {value!r} is not a number") from None
-                lines.append(f"param set {name} {value}")
+def _px4_param_lines(spec: ControllerSpec, native_logs: bool = True) -> list[str]:
+    """`param set NAME VALUE` lines: cpsdiff's PX4 parameters, the SPEC's params=FILE, then ?NAME=value.
+
+    Without native logs SDLOG_BACKEND 0 comes right after cpsdiff's own (rc.logging then starts no
+    logger; a user's params=FILE may still ask for one).
+    """
+    lines = _px4_file_lines(str(PX4_PARAMS))
+    if not native_logs:
+        lines.append("param set SDLOG_BACKEND 0")
+    if spec.option("params"):
+        lines += _px4_file_lines(spec.option("params"))
     for name, value in spec.params:
         v = int(value) if float(value).is_integer() else value
         lines.append(f"param set {name} {v}")
     return lines
 
 
+def _px4_file_lines(path: str) -> list[str]:
+    """`param set` lines of a parameter file: NAME VALUE per line, or a QGroundControl .params file."""
+    lines: list[str] = []
+    with open(path) as f:
+        for raw in f:
+            line = raw.split("#", 1)[0].strip()
+            if not line:
+                continue
+            parts = line.split("\t") if "\t" in line else line.split()
+            if len(parts) >= 4 and parts[0].isdigit() and parts[1].isdigit():   # QGC .params row
+                name, value = parts[2], parts[3]
+            elif len(parts) >= 2:
+                name, value = parts[0], parts[1]
+            else:
+                raise InputError(f"{path}: cannot read parameter line {raw.strip()!r} (expected NAME VALUE)")
+            if not re.fullmatch(r"[A-Z][A-Z0-9_]*", name):
+                raise InputError(f"{path}: {name!r} is not a PX4 parameter name")
+            try:
+                float(value)
+            except ValueError:
+                raise InputError(f"{path}: {name} {value!r} is not a number") from None
+            lines.append(f"param set {name} {value}")
+    return lines
+
+
 _PX4_GCS_LINE = re.compile(r"^(\s*mavlink start .*-u \$udp_gcs_port_local\b.*?)\s*(-o \S+)?\s*$")
 
 
-def prepare_px4(spec: ControllerSpec, instance: int, gcs_port: int, workdir: str) -> tuple[list[str], dict[str, str]]:
+def prepare_px4(spec: ControllerSpec, instance: int, gcs_port: int, workdir: str,
+                native_logs: bool = True) -> tuple[list[str], dict[str, str]]:
     """A fresh rootfs and private etc/ for one PX4 run; returns (command, environment).
 
     The etc/ copy gets the run's parameters appended to init.d-posix/px4-rc.params (rcS sources it
@@ -568,7 +641,7 @@ def prepare_px4(spec: ControllerSpec, instance: int, gcs_port: int, workdir: str
     rc_params = os.path.join(etc, "init.d-posix", "px4-rc.params")
     with open(rc_params, "a") as f:
         f.write("\n# cpsdiff: frame parameters, params=FILE, ?NAME=value overrides\n")
-        for line in _px4_param_lines(spec):
+        for line in _px4_param_lines(spec, native_logs):
             f.write(line + "\n")
     rc_mavlink = os.path.join(etc, "init.d-posix", "px4-rc.mavlink")
     if os.path.isfile(rc_mavlink):
@@ -595,17 +668,24 @@ def prepare_px4(spec: ControllerSpec, instance: int, gcs_port: int, workdir: str
 
 
 def launch(spec: ControllerSpec, instance: int, gcs_port: int, seed: int, home: Home, wind: Wind | None,
-           log_dir: str, speedup: float = 0.0) -> Launched:
+           log_dir: str, speedup: float = 0.0, native_logs: bool = True) -> Launched:
     """Start the processes of a controller; they send MAVLink to 127.0.0.1:gcs_port.
 
     The physics bridge (when there is one) starts first; the autopilot comes first in `procs`, so
     it is signalled first when the run ends (ArduCopter only obeys SIGTERM while physics answers).
     """
+    lock = lock_instance(instance)
+    if lock is None:
+        raise InstanceBusy(f"SITL instance {instance} is held by another run on this machine")
     if spec.kind == "builtin" and spec.physics == "inprocess":
         cmd = builtin_command(spec, instance, gcs_port, seed, home, wind, speedup)
-        proc = _start(cmd, log_dir, "sitl")
-        return Launched([proc], [f"{spec.target} SITL"], log_dir)
-    launched = Launched([], [], log_dir)
+        try:
+            proc = _start(cmd, log_dir, "sitl")
+        except BaseException:
+            os.close(lock)
+            raise
+        return Launched([proc], [f"{spec.target} SITL"], log_dir, lock=lock)
+    launched = Launched([], [], log_dir, lock=lock)
     default_settle = {"arducopter": ARDUCOPTER_SETTLE_S, "px4": PX4_SETTLE_S}.get(spec.kind, 0.0)
     launched.settle_s = float(spec.option("settle", str(default_settle)))
     piped = spec.kind == "arducopter" and spec.option("pipeline", "0") not in ("0", "", "false", "no")
@@ -639,7 +719,7 @@ def launch(spec: ControllerSpec, instance: int, gcs_port: int, seed: int, home: 
             started(_start(bridge_command("ardupilot-json", instance, home, wind, rate_hz=arducopter_rate(spec),
                                           seed=seed, pipeline=piped, gate=gate), log_dir, "physics",
                            death_signal="TERM"), "physics bridge", False)
-            started(_start(arducopter_command(spec, instance, gcs_port, home, workdir, speedup),
+            started(_start(arducopter_command(spec, instance, gcs_port, home, workdir, speedup, native_logs),
                            log_dir, "arducopter", cwd=workdir), "arducopter SITL", True)
         else:
             workdir = _fresh_dir(os.path.join(log_dir, "px4"))
@@ -649,7 +729,7 @@ def launch(spec: ControllerSpec, instance: int, gcs_port: int, seed: int, home: 
             launched.stale.append(sock)
             started(_start(bridge_command("px4-hil", instance, home, wind, rate_hz=rate, seed=seed, gate=gate)
                            + ["--stale", sock], log_dir, "physics", death_signal="TERM"), "physics bridge", False)
-            cmd, env = prepare_px4(spec, instance, gcs_port, workdir)
+            cmd, env = prepare_px4(spec, instance, gcs_port, workdir, native_logs)
             from harness.px4_events import EventCatalog
             launched.events = EventCatalog.for_px4_build(px4_build(spec.target)[0])
             started(_start(cmd, log_dir, "px4", cwd=os.path.join(workdir, "rootfs"), env=env), "px4 SITL", True)
@@ -671,17 +751,68 @@ def instance_ports_free(i: int) -> bool:
             and not socket_alive(px4_socket(i)))
 
 
+class InstanceBusy(RuntimeError):
+    """The instance was taken by another run between the pool's check and the launch: try another."""
+
+
+INSTANCE_LOCKS = Path(tempfile.gettempdir()) / "cpsdiff-instances"
+
+
+def lock_instance(instance: int) -> int | None:
+    """Hold instance `instance` on this machine (an flock, released by closing the fd), or None if held.
+
+    Two campaigns on one machine (or a campaign beside a `cpsdiff fly`) then never start two
+    controllers on one instance's ports, whatever their instance ranges: the one that comes second
+    takes another instance instead of failing to bind.
+    """
+    if not INSTANCE_LOCKS.is_dir():
+        INSTANCE_LOCKS.mkdir(parents=True, exist_ok=True)
+        try:
+            os.chmod(INSTANCE_LOCKS, 0o1777)       # every user's runs share the machine's ports
+        except OSError:
+            pass
+    fd = os.open(INSTANCE_LOCKS / f"instance-{instance}.lock", os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        return None
+    return fd
+
+
+def instance_unlocked(instance: int) -> bool:
+    """True if no run on this machine holds the instance right now."""
+    fd = lock_instance(instance)
+    if fd is None:
+        return False
+    os.close(fd)
+    return True
+
+
 class InstancePool:
-    """Hands out SITL instance numbers whose ports are free, from a range of this worker's own."""
+    """Hands out SITL instance numbers whose ports are free and that no other run holds, from a range of this
+    worker's own (thread-safe: both sides of a paired run take from one pool)."""
 
     def __init__(self, start: int = 0, count: int = 40):
         self.start, self.count = start, count
         self._next = 0
+        self._lock = threading.Lock()
+
+    def __getstate__(self) -> dict:
+        d = dict(self.__dict__)
+        d.pop("_lock", None)
+        return d
+
+    def __setstate__(self, d: dict) -> None:
+        self.__dict__.update(d)
+        self._lock = threading.Lock()
 
     def take(self) -> int:
-        for _ in range(self.count):
-            i = self.start + self._next
-            self._next = (self._next + 1) % self.count
-            if instance_ports_free(i):
-                return i
-        raise RuntimeError(f"no free SITL instance in {self.start}..{self.start + self.count - 1}")
+        with self._lock:
+            for _ in range(self.count):
+                i = self.start + self._next
+                self._next = (self._next + 1) % self.count
+                if instance_unlocked(i) and instance_ports_free(i):
+                    return i
+        from harness.errors import NoFreeInstance
+        raise NoFreeInstance(f"no free SITL instance in {self.start}..{self.start + self.count - 1}")

@@ -1,7 +1,11 @@
 """A ground station's UDP MAVLink endpoint: binds a local port, learns the vehicle's address, logs a .tlog.
 
-The .tlog is the standard MAVLink telemetry log (8-byte big-endian wall-clock microseconds, then
-the raw message), readable by pymavlink's mavlogdump.py, MAVExplorer and Mission Planner.
+The .tlog is the standard MAVLink telemetry log (8-byte big-endian microseconds since the Unix
+epoch, then the raw message), readable by pymavlink's mavlogdump.py, MAVExplorer and Mission
+Planner. The stamp is the vehicle's simulation time, from an epoch at the run's start (the wall
+clock when the link opened): a 41 s simulated flight reads as 41 s in mavflighttime.py or a
+playback, however fast it flew. The simulation time is the newest `time_boot_ms` the vehicle has
+sent (its clock; never going back), so a message is stamped with the vehicle time of its batch.
 """
 from __future__ import annotations
 
@@ -33,6 +37,8 @@ class Link:
         self.rx = mavlink.MAVLink(None, srcSystem=GCS_SYSID, srcComponent=GCS_COMPID)
         self.rx.robust_parsing = True
         self._tlog: BinaryIO | None = open(tlog, "wb") if tlog else None
+        self.epoch_us = int(time.time() * 1e6)    # the .tlog's time 0 of the vehicle clock
+        self.vehicle_us = 0                        # the vehicle clock (newest time_boot_ms seen), µs
         self.received = 0
         self.bad = 0
         self.sent = 0
@@ -48,7 +54,7 @@ class Link:
         except OSError:
             return
         if self._tlog:
-            self._tlog.write(struct.pack(">Q", int(time.time() * 1e6)) + buf)
+            self._tlog.write(struct.pack(">Q", self.epoch_us + self.vehicle_us) + buf)
 
     def recv(self, timeout_s: float) -> list:
         """Every message that arrives within timeout_s (returns as soon as at least one did)."""
@@ -77,15 +83,17 @@ class Link:
                 self.rx.robust_parsing = True
                 if msgs is None:
                     continue
-            stamp = struct.pack(">Q", int(time.time() * 1e6)) if self._tlog else b""
             for m in msgs:
                 if m.get_type() == "BAD_DATA":
                     self.bad += 1
                     continue
                 self.received += 1
                 out.append(m)
+                ms = getattr(m, "time_boot_ms", None)
+                if ms is not None and ms * 1000 > self.vehicle_us:
+                    self.vehicle_us = ms * 1000
                 if self._tlog:
-                    self._tlog.write(stamp + m.get_msgbuf())
+                    self._tlog.write(struct.pack(">Q", self.epoch_us + self.vehicle_us) + m.get_msgbuf())
             if len(out) > 512:
                 break
         return out

@@ -82,6 +82,7 @@ class Status(str, enum.Enum):
     TIMEOUT = "timeout"
     STUCK = "stuck"
     CRASHED = "crashed"
+    ABORTED = "aborted"        # disarmed on the ground before the mission's last item (the autopilot gave up)
     REJECTED = "rejected"
     DIED = "died"
     ERROR = "error"
@@ -110,6 +111,7 @@ class RunResult:
     # harness/codec.py): ArduCopter keeps whole centimetres and whole seconds of what was sent
     held_items: list[dict[str, Any]] = field(default_factory=list)
     armed_sim_s: float | None = None      # the vehicle clock at the armed HEARTBEAT that opened the flight
+    native_logs: list[str] = field(default_factory=list)   # the autopilot's own logs (ULog, .BIN), in log_dir
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)

@@ -48,7 +48,7 @@ ALGORITHM_COLOURS = {"random": "#636363", "hcrr": "#2ca02c", "ar": "#d62728", "t
 _EXTRA_COLOURS = ("#17becf", "#bcbd22", "#e377c2", "#393b79", "#637939", "#843c39")
 SIDE_COLOURS = {"a": "#1f77b4", "b": "#ff7f0e"}         # autopilot A blue, B orange, in every figure
 STATUS_COLOURS = {"ok": "#59a14f", "timeout": "#edc948", "stuck": "#f28e2b", "crashed": "#e15759",
-                  "rejected": "#b07aa1", "died": "#9c755f", "error": "#bab0ac"}
+                  "aborted": "#ff9da7", "rejected": "#b07aa1", "died": "#9c755f", "error": "#bab0ac"}
 FIGURES = ("fig12_best_so_far.png", "fig14_diff_boxplot.png", "fig13_trajectories.png", "fig4_5_pwm_battery.png",
            "status_counts.png")
 
@@ -828,6 +828,11 @@ def write_report(dbs: Sequence[str | Path], out: str | Path, *, at: Sequence[int
             doc.p(f"The largest Diff the search saw was {_pct(top_raw[0])} ({top_raw[1].label}, "
                   f"`{top_raw[1].eval_id(top_raw[1].best.idx)}`); the finding above is the best *confirmed* one.")
         doc.table(_ITEM_HEADER, _mission_rows(ev, ev.input.mission), right=_ITEM_RIGHT)
+        logs = conf.native_logs if conf is not None else []
+        if logs:
+            doc.p("The autopilots' own logs of its re-flights (PX4 ULog, ArduCopter DataFlash): "
+                  + ", ".join(f"`{p}`" for p in logs[:8]) + (f" and {len(logs) - 8} more" if len(logs) > 8 else "")
+                  + ".")
         if ev.a.held_items or ev.b.held_items:
             doc.p("Altitudes and holds are the generated input; \"(A x)\" is what autopilot A held and flew "
                   "where that differs (read back after the upload: ArduCopter keeps whole centimetres and whole "

@@ -7,6 +7,7 @@ exception, Ctrl-C (the `finally` blocks below are the only place processes are s
 from __future__ import annotations
 
 import os
+import shutil
 import threading
 import time
 from dataclasses import dataclass, field
@@ -15,7 +16,7 @@ from aircraft.geo import Home
 from harness.codec import item_to_dict
 from harness.energy import EnergyModel, distance_flown
 from harness.gcs import FlightError, GroundStation
-from harness.launch import ControllerSpec, InstancePool, launch
+from harness.launch import ControllerSpec, InstanceBusy, InstancePool, Launched, launch
 from harness.link import Link
 from harness.model import Evaluation, Input, RunResult, Status
 from harness.telemetry import Trace, save_trace
@@ -32,6 +33,7 @@ class RunOptions:
     seed: int = 0
     speedup: float = 0.0
     verify_upload: bool = True
+    native_logs: bool = True       # the autopilots' own logs (PX4 ULog, ArduCopter DataFlash .bin) for this run
 
 
 @dataclass
@@ -42,12 +44,65 @@ class Flight:
     trace: Trace
 
 
+START_ATTEMPTS = 3       # a controller that cannot start (a port taken meanwhile) is tried on this many instances
+
+
+class StartFailure(Exception):
+    """The controller's processes could not start (a port taken, ...): the machine's fault, not the autopilot's."""
+
+
+def startup_failure(launched: Launched) -> tuple[Status, str] | None:
+    """Why a controller that exited before its first HEARTBEAT did (from its own stderr/stdout), or None.
+
+    A port someone else took is the machine's fault (retried elsewhere, else `error`); a parameter
+    the built-in does not know is a refusal (`rejected`, naming it); anything else is `died`.
+    """
+    why = launched.dead()
+    if why is None:
+        return None
+    lines = []
+    for name in sorted(os.listdir(launched.log_dir)) if os.path.isdir(launched.log_dir) else ():
+        if name.endswith((".stderr.log", ".stdout.log")):
+            try:
+                with open(os.path.join(launched.log_dir, name), errors="replace") as f:
+                    lines += [ln.strip() for ln in f.read()[-20000:].splitlines() if ln.strip()]
+            except OSError:
+                continue
+    for ln in lines:
+        if "already in use" in ln or "EADDRINUSE" in ln:
+            return Status.ERROR, f"could not start: {ln}"
+    for ln in lines:
+        if "unknown parameter" in ln:
+            return Status.REJECTED, ln.removeprefix("cpsdiff sitl: error: ")
+    last = next((ln for ln in reversed(lines) if "error" in ln.lower()), "")
+    return Status.DIED, why + (f": {last}" if last else "")
+
+
 def fly_one(spec: ControllerSpec, inp: Input, home: Home, opts: RunOptions, log_dir: str, instance: int,
-            stop: threading.Event | None = None, listener=None, via=None) -> Flight:
+            stop: threading.Event | None = None, listener=None, via=None, pool: InstancePool | None = None) -> Flight:
     """Launch one controller, fly the input on it, and end its processes whatever happens.
 
     `via` maps the ground station's port to the one the vehicle is told to send to (a relay in tests).
+    If the controller cannot start because a port was taken meanwhile (another campaign on the same
+    machine), it is started again on another instance from `pool` (START_ATTEMPTS in all); if it
+    still cannot, the run is `error` with the reason, never the autopilot's `died`.
     """
+    for attempt in range(START_ATTEMPTS):
+        try:
+            return _fly_one(spec, inp, home, opts, log_dir, instance, stop, listener, via)
+        except StartFailure as exc:
+            if pool is None or attempt == START_ATTEMPTS - 1:
+                reason = f"{exc} (after {attempt + 1} attempt{'s' if attempt else ''})"
+                result = RunResult(status=Status.ERROR, reason=reason, controller=spec.label, log_dir=log_dir)
+                save_trace(os.path.join(log_dir, "trace.npz"), Trace.empty())
+                return Flight(result, Trace.empty())
+            instance = pool.take()
+            shutil.rmtree(log_dir, ignore_errors=True)
+    raise AssertionError("unreachable")
+
+
+def _fly_one(spec: ControllerSpec, inp: Input, home: Home, opts: RunOptions, log_dir: str, instance: int,
+             stop: threading.Event | None, listener, via) -> Flight:
     stop = stop or threading.Event()
     os.makedirs(log_dir, exist_ok=True)
     t0 = time.monotonic()
@@ -59,7 +114,12 @@ def fly_one(spec: ControllerSpec, inp: Input, home: Home, opts: RunOptions, log_
     sim_budget = opts.budgets.sim_time_s or derive_sim_budget(inp.mission.items, home)
     try:
         port = via(link.address[1]) if via else link.address[1]
-        launched = launch(spec, instance, port, opts.seed, home, inp.wind, log_dir, opts.speedup)
+        try:
+            launched = launch(spec, instance, port, opts.seed, home, inp.wind, log_dir, opts.speedup,
+                              opts.native_logs)
+        except InstanceBusy as exc:
+            link.close()
+            raise StartFailure(str(exc)) from None
         dog = Watchdog(opts.budgets, sim_budget, opts.fence, launched.dead, time.monotonic, stop.is_set)
         gcs = GroundStation(link, opts.energy, check=dog, clock=launched.clock, events=launched.events)
         if listener is not None:
@@ -67,6 +127,7 @@ def fly_one(spec: ControllerSpec, inp: Input, home: Home, opts: RunOptions, log_
         gcs.connect()
         gcs.request_streams()
         gcs.wait_ready()
+        gcs.check_params(spec.params)
         gcs.upload(inp.mission.items, home)
         if opts.verify_upload:
             held = gcs.verify(inp.mission.items, home)
@@ -77,6 +138,16 @@ def fly_one(spec: ControllerSpec, inp: Input, home: Home, opts: RunOptions, log_
         gcs.watch()
     except FlightError as exc:
         status, reason = exc.status, exc.reason
+        if status is Status.DIED and launched is not None and (gcs is None or gcs.view.sysid is None):
+            early = startup_failure(launched)        # it never said a word: why did it go?
+            if early is not None:
+                status, reason = early
+                if status is Status.ERROR:
+                    launched.stop()
+                    link.close()
+                    raise StartFailure(reason) from None
+    except StartFailure:
+        raise
     except Exception as exc:             # a harness bug must not lose the other vehicle's result
         status, reason = Status.ERROR, f"{type(exc).__name__}: {exc}"
     finally:
@@ -102,8 +173,22 @@ def fly_one(spec: ControllerSpec, inp: Input, home: Home, opts: RunOptions, log_
         result.distance_m = distance_flown(trace.pos_ned) if len(trace) > 1 else 0.0
         if status is Status.OK and summary.samples < 2:
             result.status, result.reason = Status.ERROR, "no SERVO_OUTPUT_RAW samples during the flight"
+    result.native_logs = native_logs(log_dir)
     save_trace(os.path.join(log_dir, "trace.npz"), trace)
     return Flight(result, trace)
+
+
+NATIVE_LOG_SUFFIXES = (".ulg", ".BIN", ".bin")
+
+
+def native_logs(log_dir: str) -> list[str]:
+    """The autopilot's own logs a run left (PX4 ULog, ArduCopter DataFlash), relative to its folder."""
+    found = []
+    for root, _dirs, files in os.walk(log_dir):
+        for name in files:
+            if name.endswith(NATIVE_LOG_SUFFIXES) and name != "eeprom.bin":
+                found.append(os.path.relpath(os.path.join(root, name), log_dir))
+    return sorted(found)
 
 
 def fly_pair(inp: Input, home: Home, a: ControllerSpec, b: ControllerSpec, opts: RunOptions, log_dir: str,
@@ -119,7 +204,8 @@ def fly_pair(inp: Input, home: Home, a: ControllerSpec, b: ControllerSpec, opts:
 
     def worker(side: str, spec: ControllerSpec, instance: int, listener) -> None:
         try:
-            flights[side] = fly_one(spec, inp, home, opts, os.path.join(log_dir, side), instance, stop, listener)
+            flights[side] = fly_one(spec, inp, home, opts, os.path.join(log_dir, side), instance, stop, listener,
+                                    pool=pool)
         finally:
             done[side].set()
 

@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any, Iterator
 
 from harness.codec import input_from_dict, input_to_dict
-from harness.errors import InputError
+from harness.errors import InputError, disk_full, path_problem
 from harness.model import Evaluation, RunResult
 
 SCHEMA_VERSION = 1
@@ -156,6 +156,18 @@ def _now() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="seconds")
 
 
+def store_path_problem(path: str | PathLike[str]) -> str | None:
+    """Why a results store cannot be opened or created at `path`, or None; nothing is created.
+
+    The store is a file; SQLite's -wal and -shm files go next to it, and the runs' files under
+    `<path>.runs/` (a folder): checked before a campaign starts anything (harness.errors.path_problem).
+    """
+    why = path_problem(path, folder=False)
+    if why is None and (runs_why := path_problem(f"{os.fspath(path)}.runs", folder=True)):
+        why = f"{os.fspath(path)}.runs (the runs' files): {runs_why}"
+    return why
+
+
 def run_dir(db_path: str | PathLike[str], campaign_id: int, idx: int, side: str) -> Path:
     """Folder for one run's files: `<db>.runs/<campaign id>/<idx>/<side>/` (side "a" or "b")."""
     if side not in SIDES:
@@ -168,7 +180,10 @@ class Store:
 
     def __init__(self, path: str | PathLike[str]) -> None:
         self.path = Path(path)
-        self._db = sqlite3.connect(os.fspath(self.path), isolation_level=None, timeout=30.0)
+        try:
+            self._db = sqlite3.connect(os.fspath(self.path), isolation_level=None, timeout=30.0)
+        except sqlite3.Error as exc:            # a folder, no permission, a path under a regular file
+            raise StoreError.at(self.path, "", f"cannot open the store ({store_path_problem(self.path) or exc})") from None
         try:
             self._db.execute("PRAGMA busy_timeout = 30000")
             mode = self._db.execute("PRAGMA journal_mode = WAL").fetchone()[0]
@@ -179,6 +194,10 @@ class Store:
             self._check_or_create_schema()
         except sqlite3.DatabaseError as exc:
             self._db.close()
+            if disk_full(exc):
+                raise                           # not the store's fault: reported as a full disk
+            if isinstance(exc, sqlite3.OperationalError) and (why := store_path_problem(self.path)):
+                raise StoreError.at(self.path, "", f"cannot open the store ({why})") from None
             raise StoreError.at(self.path, "", f"not a usable SQLite database ({exc})") from None
         except BaseException:
             self._db.close()

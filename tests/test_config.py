@@ -123,6 +123,9 @@ def test_conversion_to_run_time_budgets_and_fence():
     assert fixed.sim_time_budget(m) == 90.0
 
 
+M = "missions: {m: [{command: TAKEOFF, alt: 10}, "       # the start of a mission, for the cases below
+
+
 def bad(text: str) -> str:
     with pytest.raises(InputError) as info:
         load_scenario_text(text, "scenarios/x.yaml")
@@ -138,6 +141,21 @@ def bad(text: str) -> str:
     ("fance: {}", "scenarios/x.yaml: fance: unknown key"),
     ("budgets: {wall_time_s: fast}", "budgets.wall_time_s: expected a number, got 'fast'"),
     ("budgets: {wall_time_s: 1e3}", "budgets.wall_time_s: expected a number, got '1e3' (YAML reads it as text"),
+    ("budgets: {wall_time_s: 1e3}", "got '1e3' (YAML reads it as text: write 1.0e+3)"),
+    ("budgets: {wall_time_s: 1.0e3}", "got '1.0e3' (YAML reads it as text: write 1.0e+3)"),
+    ("budgets: {wall_time_s: -2.5E3}", "got '-2.5E3' (YAML reads it as text: write -2.5e+3)"),
+    ("budgets: {wall_time_s: '30'}", "got '30' (YAML reads it as text: write the number without quotes)"),
+    ("budgets: {wall_time_s: 1.0e400}", "budgets.wall_time_s: expected a number, got '1.0e400' (not a finite number)"),
+    ("budgets: {wall_time_s: 1.0e+400}", "budgets.wall_time_s: must be finite, got inf"),
+    ("budgets: {wall_time_s: 1" + "0" * 400 + "}", "budgets.wall_time_s: 1000000"),
+    ("seed: 1" + "0" * 5000, "scenarios/x.yaml: yaml: a number has more than 4300 digits"),
+    ("seed: " + "[" * 100_000, "scenarios/x.yaml: yaml: nested too deeply"),
+    ("seed: " + "[" * 60 + "]" * 60, "seed: expected an integer, got [[[["),
+    ("seed: " + "[" * 65 + "]" * 65, "scenarios/x.yaml: yaml: nested too deeply (more than 64 levels"),
+    ("seed:\n" + "".join(" " * (i + 1) + "- \n" for i in range(100)), "yaml: nested too deeply"),
+    ("seed: 9223372036854775808", "seed: 9223372036854775808 is too large (a seed is a whole number 0 .. 2**63 - 1)"),
+    ("seed: -1", "seed: -1 is negative"),
+    ("search: {seed: 9223372036854775808}", "search.seed: 9223372036854775808 is too large"),
     ("budgets: {wall_time_s: -1}", "budgets.wall_time_s: must be positive, got -1"),
     ("budgets: {sim_time_s: soon}", "budgets.sim_time_s: expected a number or 'auto', got 'soon'"),
     ("budgets: {tilt_max_deg: 200}", "budgets.tilt_max_deg: must be in (0, 180]"),
@@ -158,8 +176,11 @@ def bad(text: str) -> str:
     ("space: {grammar: {kind: state_machine, land_probability: 1.5}}", "space.grammar.land_probability: must be a probability"),
     ("space: {grammar: {kind: fixed, positions: [[WAYPOINT], [LAND]]}}", "space.grammar.positions[0]: a mission starts on the ground"),
     ("space: {grammar: {kind: fixed, positions: [[TAKEOFF], [FLIP], [LAND]]}}", "space.grammar.positions[1]: unknown command 'FLIP'"),
-    ("space: {grammar: fixed, wind: {speed_mps: [0, 80]}}", "space.wind.speed_mps: [0, 80] is outside the allowed [0, 50]"),
+    ("space: {grammar: fixed, wind: {speed_mps: [0, 80]}}", "space.wind.speed_mps: [0, 80] is outside the allowed [0, 30]"),
     ("space: {gust: {duration_s: [a, 2]}}", "space.gust.duration_s: expected a number, got 'a'"),
+    ("space: {grammar: fixed, gust: {duration_s: [0, 2]}}", "space.gust.duration_s: min 0 s: a gust lasts more than 0 s"),
+    ("space: {grammar: fixed, gust: {duration_s: [1, 700]}}", "space.gust.duration_s: [1, 700] is outside the allowed [0, 600]"),
+    ("space: {grammar: fixed, gust: {speed_mps: [0, 31]}}", "space.gust.speed_mps: [0, 31] is outside the allowed [0, 30]"),
     ("search: {workers: 0}", "search.workers: must be at least 1, got 0"),
     ("search: {hcrr: {step: 2}}", "search.hcrr.step: must be in (0, 1]"),
     ("missions: {m: [{command: TAKEOFF}]}", "missions.m[0].alt: TAKEOFF needs an altitude"),
@@ -175,6 +196,21 @@ def bad(text: str) -> str:
     ("missions: {m: [{command: TAKEOFF, alt: 10}, {command: WAYPOINT, north: 5, alt: x}]}",
      "missions.m[1].alt: expected a number, got 'x'"),
     ("missions: {m: []}", "missions.m: empty mission"),
+    (M + "{command: WAYPOINT, north: 5, hold: -2}, {command: LAND}]}", "missions.m[1].hold: hold -2 s is negative"),
+    (M + "{command: WAYPOINT, north: 5, hold: 3601}, {command: LAND}]}", "missions.m[1].hold: hold 3601 s is above 3600 s"),
+    (M + "{command: HOVER, time: -1}, {command: LAND}]}", "missions.m[1].time: hold -1 s is negative"),
+    (M + "{command: LOITER_TIME, time: 4000}, {command: LAND}]}", "missions.m[1].time: loiter time 4000 s is above"),
+    (M + "{command: CHANGE_SPEED, speed: -1}, {command: LAND}]}", "missions.m[1].speed: speed -1 m/s is outside (0, 30]"),
+    (M + "{command: CHANGE_SPEED, speed: 31}, {command: LAND}]}", "missions.m[1].speed: speed 31 m/s is outside (0, 30]"),
+    (M + "{command: WAYPOINT, north: 5, alt: 1001}, {command: LAND}]}",
+     "missions.m[1].alt: alt 1001 m is above 1000 m"),
+    (M + "{command: WAYPOINT, north: 5, alt: 0}, {command: LAND}]}", "missions.m[1].alt: alt 0 m must be above 0 m"),
+    (M + "{command: WAYPOINT, lat: 95, lon: 0}, {command: LAND}]}", "missions.m[1].lat: 95.0 is not a valid coordinate"),
+    (M + "{command: WAYPOINT, north: 0, east: 1.0e+300}, {command: LAND}]}", "missions.m[1].east: "),
+    (M + "{command: LAND}, {command: CHANGE_SPEED, speed: 3}]}", "missions.m[2].command: DO_CHANGE_SPEED after the last"),
+    ("missions: {m: [{command: CHANGE_SPEED, speed: 3}, {command: TAKEOFF, alt: 10}, {command: LAND}]}",
+     "missions.m[0].command: DO_CHANGE_SPEED while on the ground: a mission starts with TAKEOFF"),
+    (M + "{command: HOVER, time: 1}, " * 699 + "{command: LAND}]}", "missions.m: 701 items: at most 700"),
     ("name: a\nname: b\n", "scenarios/x.yaml:2: yaml: duplicate key 'name'"),
     ("fence: [1, 2\n", "scenarios/x.yaml:2: yaml: "),
     ("- just\n- a list\n", "scenarios/x.yaml: a scenario file must be a mapping"),
@@ -188,3 +224,41 @@ def test_docs_name_every_field():
     documented = set(re.findall(r"`([a-z_<>.\[\]0-9]+)`", doc))
     missing = [p for p in field_paths() if p not in documented]
     assert not missing, f"docs/scenarios.md does not document: {missing}"
+
+
+def test_altitude_ceiling_is_the_fence_when_it_has_one():
+    high = "missions: {m: [{command: TAKEOFF, alt: 5000}, {command: LAND}]}"
+    assert "missions.m[0].alt: alt 5000 m is above 1000 m" in bad(high)
+    sc = load_scenario_text("fence: {alt_m: [0, 6000]}\n" + high, "tall.yaml")
+    assert sc.mission_alt_limit is None and sc.mission("m").items[0].alt_m == 5000.0
+    low = load_scenario_text("fence: {alt_m: [5, 20]}\n" + high, "low.yaml")     # fence_contains says why
+    assert low.fence_contains(low.mission("m")) == "item 0 (TAKEOFF): alt 5000 m is outside fence.alt_m [5, 20]"
+    assert load_scenario_text("", "open.yaml").mission_alt_limit == 1000.0
+
+
+@pytest.mark.parametrize("step, item, problem", [
+    ("{command: WAYPOINT, north: 0, hold: -2}", MissionItem(Command.WAYPOINT, 40.4222, -86.9322, 10.0, param1=-2.0),
+     "hold -2 s is negative"),
+    ("{command: LOITER_TIME, time: 4000}", MissionItem(Command.LOITER_TIME, 40.4222, -86.9322, 10.0, param1=4000.0),
+     "loiter time 4000 s is above 3600 s"),
+    ("{command: CHANGE_SPEED, speed: -1}", MissionItem(Command.DO_CHANGE_SPEED, param1=1, param2=-1.0, param3=-1),
+     "speed -1 m/s is outside (0, 30] m/s"),
+    ("{command: WAYPOINT, north: 0, alt: 2000}", MissionItem(Command.WAYPOINT, 40.4222, -86.9322, 2000.0),
+     "alt 2000 m is above 1000 m"),
+])
+def test_scenario_missions_and_mission_files_follow_one_rule(tmp_path, step, item, problem):
+    """The same mission refused the same way as a scenario's YAML steps and as a mission file."""
+    from harness.missionfile import load_mission, save_mission
+    from harness.model import Home
+
+    yaml_msg = bad(f"missions: {{m: [{{command: TAKEOFF, alt: 10}}, {step}, {{command: LAND}}]}}")
+    said = yaml_msg.split(": ", 2)[2]                     # FILE: FIELD: PROBLEM
+    assert said.startswith(problem), yaml_msg
+    mission = Mission((MissionItem(Command.TAKEOFF, 40.4222, -86.9322, 10.0), item,
+                       MissionItem(Command.LAND, 40.4222, -86.9322, 0.0)))
+    for ext in (".plan", ".waypoints"):
+        path = tmp_path / f"m{ext}"
+        save_mission(path, mission, Home(40.4222, -86.9322, 180.0))
+        with pytest.raises(InputError) as info:
+            load_mission(path)
+        assert str(info.value).split(": ", 2)[2] == said, str(info.value)

@@ -98,7 +98,15 @@ def good_lines() -> list[str]:
         "0\t1\t0\t16\t0\t0\t0\t0\t40.4222\t-86.9322\t180\t1",
         "1\t0\t3\t22\t0\t0\t0\t0\t0\t0\t10\t1",
         "2\t0\t3\t16\t0\t0\t0\t0\t40.4223\t-86.9322\t10\t1",
+        "3\t0\t3\t21\t0\t0\t0\t0\t0\t0\t0\t1",
     ]
+
+
+def test_good_lines_are_a_good_mission(tmp_path):
+    path = tmp_path / "good.waypoints"
+    path.write_text("\n".join(good_lines()) + "\n")
+    mission, _ = load_mission(path)
+    assert [it.command for it in mission.items] == [22, 16, 21]
 
 
 @pytest.mark.parametrize("edit, expect", [
@@ -109,7 +117,11 @@ def good_lines() -> list[str]:
     (lambda L: L[:3] + ["2\t0\t7\t16\t0\t0\t0\t0\t40.4223\t-86.9322\t10\t1"], ":4: frame: unknown frame 7"),
     (lambda L: L[:3] + ["5\t0\t3\t16\t0\t0\t0\t0\t40.4223\t-86.9322\t10\t1"], ":4: seq: expected 2, got 5"),
     (lambda L: L[:3] + ["2\t0\t3\t206\t0\t0\t0\t0\t40.4223\t-86.9322\t10\t1"], ":4: command: unsupported command 206"),
-    (lambda L: L[:3] + ["2\t0\t3\t16\t0\t0\t0\t0\t140.4\t-86.9322\t10\t1"], ":4: lat: 140.4 is not a valid coordinate"),
+    (lambda L: L[:3] + ["2\t0\t3\t16\t0\t0\t0\t0\t140.4\t-86.9322\t10\t1"] + L[4:], ":4: lat: 140.4 is not a valid coordinate"),
+    (lambda L: L[:3] + ["2\t0\t3\t16.5\t0\t0\t0\t0\t40.4\t-86.9322\t10\t1"] + L[4:], ":4: command: expected an integer"),
+    (lambda L: L[:3] + ["2\t0\t3\t16\t0\t0\t0\t0\t40.4\t-86.9322\t" + "9" * 5000 + "\t1"] + L[4:],
+     ":4: alt: inf is not a finite number"),
+    (lambda L: L[:1] + ["0\t1\t0\t16\t0\t0\t0\t0\t95\t-86.9322\t180\t1"] + L[2:], ":2: lat: home lat 95.0 is outside"),
     (lambda L: L[:3] + ["2\t0\t3\t16\t0\t0\t0\t0\t40.4223\t-86.9322\t10\t0"], ":4: autocontinue: 0 is not supported"),
     (lambda L: [L[0], "0\t1\t0\t16\t0\t0\t0\t0\t0\t0\t0\t1", "1\t0\t0\t16\t0\t0\t0\t0\t40.4\t-86.9\t190\t1"],
      ":3: frame: frame 0 gives altitude AMSL but the file has no home"),
@@ -157,3 +169,89 @@ def test_bad_json_and_unknown_extension(tmp_path):
     other = tmp_path / "m.kml"
     other.write_text("x")
     assert ": extension: unknown mission file type '.kml'" in one_line_error(other)
+
+
+# -- the mission rule (harness.config.mission_problem), the same for both formats and for YAML ---------
+T = MissionItem(Command.TAKEOFF, 40.4222, -86.9322, 10.0)
+W = MissionItem(Command.WAYPOINT, 40.4223, -86.9322, 10.0, param1=1.0)
+L = MissionItem(Command.LAND, 40.4223, -86.9322, 0.0)
+S = MissionItem(Command.DO_CHANGE_SPEED, param1=1.0, param2=3.0, param3=-1.0)
+
+
+def _with(it: MissionItem, **kw) -> MissionItem:
+    return MissionItem(**{**it.__dict__, **kw})
+
+
+# (items, (.waypoints line or None, its column), .plan field, the problem both report)
+RULE = [
+    ((), (None, "mission"), "mission.items", "empty mission"),
+    ((W, L), (3, "command"), "mission.items[0].command", "WAYPOINT while on the ground: a mission starts with TAKEOFF"),
+    ((S, T, L), (3, "command"), "mission.items[0].command", "DO_CHANGE_SPEED while on the ground"),
+    ((L, T, L), (3, "command"), "mission.items[0].command", "LAND while on the ground"),
+    ((T, W), (4, "command"), "mission.items[1].command", "the mission ends in the air: end it with LAND or RTL"),
+    ((T, L, S), (5, "command"), "mission.items[2].command", "DO_CHANGE_SPEED after the last landing"),
+    ((T, L, W, L), (5, "command"), "mission.items[2].command", "WAYPOINT while on the ground: a flight starts"),
+    ((T, W, T, L), (5, "command"), "mission.items[2].command", "TAKEOFF while airborne (LAND first)"),
+    ((T, _with(W, param1=-2.0), L), (4, "param1"), "mission.items[1].params[0]", "hold -2 s is negative"),
+    ((T, _with(W, param1=math.nan), L), (4, "param1"), "mission.items[1].params[0]", "hold is not a number (nan)"),
+    ((T, _with(W, param1=math.inf), L), (4, "param1"), "mission.items[1].params[0]", "inf is not a finite number"),
+    ((T, _with(W, param1=3600.5), L), (4, "param1"), "mission.items[1].params[0]", "hold 3600.5 s is above 3600 s"),
+    ((T, _with(W, command=19, param1=-1.0), L), (4, "param1"), "mission.items[1].params[0]",
+     "loiter time -1 s is negative"),
+    ((T, _with(S, param2=-3.0), L), (4, "param2"), "mission.items[1].params[1]", "speed -3 m/s is outside (0, 30] m/s"),
+    ((T, _with(S, param2=31.0), L), (4, "param2"), "mission.items[1].params[1]", "speed 31 m/s is outside (0, 30] m/s"),
+    ((T, _with(W, param4=-math.inf), L), (4, "param4"), "mission.items[1].params[3]", "-inf is not a finite number"),
+    ((_with(T, alt_m=1e7), W, L), (3, "alt"), "mission.items[0].params[6]", "alt 1e+07 m is above 1000 m"),
+    ((_with(T, alt_m=-1.0), W, L), (3, "alt"), "mission.items[0].params[6]", "alt -1 m must be above 0 m"),
+    ((T, _with(W, lon_deg=-186.9), L), (4, "lon"), "mission.items[1].params[5]", "-186.9 is not a valid coordinate"),
+    ((T,) + (W,) * 699 + (L,), (None, "mission"), "mission.items", "701 items: at most 700"),
+]
+
+
+@pytest.mark.parametrize("ext", [".waypoints", ".plan"])
+@pytest.mark.parametrize("items, wpl, plan_field, problem", RULE)
+def test_the_mission_rule_names_the_line_or_json_path(tmp_path, ext, items, wpl, plan_field, problem):
+    path = tmp_path / f"m{ext}"
+    if ext == ".plan":                   # json writes Infinity as QGC files may hold it (save_plan refuses to)
+        path.write_text(json.dumps(plan_document(Mission(items), HOME)))
+    else:
+        save_mission(path, Mission(items), HOME)
+    msg = one_line_error(path)
+    if ext == ".plan":
+        assert msg.startswith(f"{path}: {plan_field}: {problem}"), msg
+    else:
+        line, column = wpl
+        where = f"{path}:{line}" if line is not None else f"{path}"
+        assert msg.startswith(f"{where}: {column}: {problem}"), msg
+
+
+def test_the_altitude_ceiling_is_the_callers(tmp_path):
+    path = tmp_path / "high.plan"
+    save_mission(path, Mission((_with(T, alt_m=1000.0), _with(W, alt_m=5000.0), L)), HOME)
+    assert "mission.items[1].params[6]: alt 5000 m is above 1000 m" in one_line_error(path)
+    mission, _ = load_mission(path, max_alt_m=None)             # a scenario's fence.alt_m checks it instead
+    assert mission.items[1].alt_m == 5000.0
+
+
+def test_plan_specials_give_one_line(tmp_path):
+    def load_text(name: str, text: str) -> str:
+        path = tmp_path / name
+        path.write_text(text)
+        return one_line_error(path)
+
+    assert ": json: nested too deeply" in load_text("deep.plan", "[" * 100_000 + "]" * 100_000)
+    doc = plan_document(Mission((T, W, L)), HOME)
+    doc["mission"]["items"][1]["params"][4] = 10 ** 400
+    assert ": mission.items[1].params[4]: 1000000" in load_text("big.plan", json.dumps(doc))
+    doc["mission"]["items"][1]["params"][4] = "N"
+    assert ": json: a number has more than 4300 digits" in load_text("huge.plan", json.dumps(doc).replace('"N"', "7" * 5000))
+    for value, expect in ((16.5, "16.5 is not a whole command number"), ("16", "expected a command number, got '16'"),
+                          (True, "expected a command number, got True"), (16.0, None)):
+        doc = plan_document(Mission((T, W, L)), HOME)
+        doc["mission"]["items"][1]["command"] = value
+        if expect is None:
+            path = tmp_path / "whole.plan"
+            path.write_text(json.dumps(doc))
+            assert load_mission(path)[0].items[1].command == 16
+        else:
+            assert f": mission.items[1].command: {expect}" in load_text("cmd.plan", json.dumps(doc))

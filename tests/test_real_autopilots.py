@@ -402,3 +402,29 @@ def test_stale_px4_socket_is_removed_and_a_live_one_marks_the_instance_busy(tmp_
     assert os.path.exists(path) and not socket_alive(path)          # what a SIGKILLed PX4 leaves
     assert remove_stale_socket(path) and not os.path.exists(path)
     assert instance_ports_free(inst)
+
+
+# ---------------------------------------------------------------------- parameters that never took
+def _fly_smoke(spec_text: str, tmp_path, instance: int):
+    from harness.run import RunOptions, fly_one
+
+    mission = SMOKE.mission("smoke")
+    opts = RunOptions(budgets=SMOKE.budgets.to_watchdog(mission, SMOKE.home), energy=SMOKE.energy,
+                      fence=SMOKE.fence.to_watchdog())
+    return fly_one(parse_spec(spec_text), Input(mission), SMOKE.home, opts, str(tmp_path), instance).result
+
+
+def test_a_builtin_parameter_it_does_not_know_is_rejected_naming_it(tmp_path):
+    r = _fly_smoke("builtin:arducopter?NO_SUCH_PARAM=5", tmp_path, 233)
+    assert r.status is Status.REJECTED and "NO_SUCH_PARAM" in r.reason, (r.status, r.reason)
+
+
+@need_ac
+def test_real_arducopter_ignoring_a_renamed_parameter_is_rejected_naming_it(tmp_path):
+    # the waypoint speed is WPNAV_SPEED (cm/s) up to mid-2025 (the shared build, 90700977) and WP_SPD
+    # (m/s) on later masters; ArduCopter ignores the name it does not have without a word
+    old = _fly_smoke(f"arducopter:{ARDUCOPTER}?WPNAV_SPEED=500", tmp_path / "old", 234)
+    new = _fly_smoke(f"arducopter:{ARDUCOPTER}?WP_SPD=5", tmp_path / "new", 235)
+    assert {old.status, new.status} == {Status.OK, Status.REJECTED}, (old.status, old.reason, new.status, new.reason)
+    bad, name = (old, "WPNAV_SPEED") if old.status is Status.REJECTED else (new, "WP_SPD")
+    assert name in bad.reason and "no such parameter" in bad.reason, bad.reason

@@ -229,7 +229,10 @@ def _px4_ceiling(build: str, log_dir: str) -> float:
             r, _, _ = select.select([conn], [], [], 0.2 if lockstep else dt_us / 1e6)
             got = False
             if r:
-                data = conn.recv(65536)
+                try:
+                    data = conn.recv(65536)
+                except OSError:             # PX4 stopped: the measurement is over
+                    return
                 if not data:
                     return
                 got = any(n == "HIL_ACTUATOR_CONTROLS" for n, _ in rx.feed(data))
