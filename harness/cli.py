@@ -112,9 +112,19 @@ def _add_minimize(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=minimize.cli_main)
 
 
+def _add_fidelity(sub: argparse._SubParsersAction) -> None:
+    from harness import fidelity
+
+    p = sub.add_parser("fidelity", help="fly the same inputs on the built-in pair and on the real autopilots and "
+                                        "measure how far apart they are (energy, flight time, phases, Diff ranks)")
+    fidelity.add_arguments(p)
+    p.set_defaults(func=fidelity.cli_main)
+
+
 # Each entry adds one subcommand; later modules register theirs here.
 SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_bench, _add_sitl, _add_physics, _add_fly, _add_search,
-                                                                   _add_report, _add_confirm, _add_minimize]
+                                                                   _add_report, _add_confirm, _add_minimize,
+                                                                   _add_fidelity]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -20,6 +20,20 @@ campaign's best evaluations, one row per (campaign, evaluation idx, repeat), UNI
 evaluations. It is additive: created by `CREATE TABLE IF NOT EXISTS` when any store is opened,
 so stores written before it get it on first open (schema_version stays 1; an older cpsdiff just
 does not see the table). Their files go in `<db>.runs/<campaign id>/confirm/<idx>/<repeat>/{a,b}/`.
+
+Fidelity studies (harness/fidelity.py) and promotions (harness/promote.py) are additive the same
+way (`_ADDITIVE`: every table created IF NOT EXISTS on open, inside one transaction, so a store of
+any earlier cpsdiff gains them and loses nothing; schema_version stays 1):
+
+* `fidelity_studies`: one row per study (name, the scenario text whose controllers are the
+  built-in pair, the real pair's SPECs); `fidelity_inputs`: the inputs it flies, each with a stable
+  key (so a resumed study with more inputs adds only those) and the scenario text it is flown with;
+  `fidelity_runs`: one row per (input, pair 'builtin' | 'real', repeat) with both sides' results and
+  their phase split, UNIQUE so nothing is flown or stored twice. Files:
+  `<db>.runs/fidelity/<study id>/<idx>/<pair>/<repeat>/{a,b}/`;
+* `promotions`: a campaign's best evaluations re-flown on another pair (the real autopilots), one
+  row per (campaign, evaluation idx, pair SPECs, repeat). Files:
+  `<db>.runs/<campaign id>/promote/<pair tag>/<idx>/<repeat>/{a,b}/`.
 """
 from __future__ import annotations
 
@@ -34,7 +48,7 @@ from typing import Any, Iterator
 
 from harness.codec import input_from_dict, input_to_dict
 from harness.errors import InputError, disk_full, path_problem
-from harness.model import Evaluation, RunResult
+from harness.model import Evaluation, Input, RunResult
 
 SCHEMA_VERSION = 1
 SIDES = ("a", "b")
@@ -95,6 +109,79 @@ CREATE TABLE IF NOT EXISTS confirmations (
     UNIQUE (campaign_id, idx, repeat)
 )
 """
+
+
+# Additive too: fidelity studies (harness/fidelity.py).
+_FIDELITY = ("""
+CREATE TABLE IF NOT EXISTS fidelity_studies (
+    id        INTEGER PRIMARY KEY,
+    name      TEXT NOT NULL UNIQUE,
+    scenario  TEXT NOT NULL,          -- the scenario YAML text whose controllers are the built-in pair
+    builtin_a TEXT NOT NULL,
+    builtin_b TEXT NOT NULL,
+    real_a    TEXT NOT NULL,
+    real_b    TEXT NOT NULL,
+    params    TEXT NOT NULL,          -- JSON object (where the inputs came from)
+    created   TEXT NOT NULL,
+    status    TEXT NOT NULL
+)""", """
+CREATE TABLE IF NOT EXISTS fidelity_inputs (
+    id        INTEGER PRIMARY KEY,
+    study_id  INTEGER NOT NULL REFERENCES fidelity_studies(id),
+    idx       INTEGER NOT NULL CHECK (idx >= 0),
+    key       TEXT NOT NULL,          -- stable name of the input (mission:..., sample:..., eval:...)
+    label     TEXT NOT NULL,
+    input     TEXT NOT NULL,          -- JSON, harness.codec.input_to_dict
+    setup     TEXT NOT NULL,          -- the scenario YAML text it is flown with (home, budgets, fence, seed)
+    created   TEXT NOT NULL,
+    UNIQUE (study_id, idx),
+    UNIQUE (study_id, key)
+)""", """
+CREATE TABLE IF NOT EXISTS fidelity_runs (
+    id          INTEGER PRIMARY KEY,
+    study_id    INTEGER NOT NULL REFERENCES fidelity_studies(id),
+    idx         INTEGER NOT NULL,     -- the input (fidelity_inputs.idx)
+    pair        TEXT NOT NULL CHECK (pair IN ('builtin', 'real')),
+    repeat      INTEGER NOT NULL CHECK (repeat >= 0),
+    seed        TEXT NOT NULL,
+    a           TEXT NOT NULL,        -- JSON, RunResult.to_dict
+    b           TEXT NOT NULL,
+    status_a    TEXT NOT NULL,
+    status_b    TEXT NOT NULL,
+    diff        REAL,
+    wall_s      REAL NOT NULL,
+    log_dir_a   TEXT NOT NULL DEFAULT '',
+    log_dir_b   TEXT NOT NULL DEFAULT '',
+    phases      TEXT NOT NULL DEFAULT '{}',   -- JSON {a: RunPhases, b: RunPhases} (harness/phases.py), ok runs
+    created     TEXT NOT NULL,
+    UNIQUE (study_id, idx, pair, repeat)
+)""")
+
+# Additive too: a campaign's best evaluations re-flown on another pair (harness/promote.py).
+_PROMOTIONS = """
+CREATE TABLE IF NOT EXISTS promotions (
+    id          INTEGER PRIMARY KEY,
+    campaign_id INTEGER NOT NULL REFERENCES campaigns(id),
+    idx         INTEGER NOT NULL,     -- the evaluation (of that campaign) promoted
+    spec_a      TEXT NOT NULL,        -- the pair it is flown on
+    spec_b      TEXT NOT NULL,
+    repeat      INTEGER NOT NULL CHECK (repeat >= 0),
+    input       TEXT NOT NULL,
+    seed        TEXT NOT NULL,
+    a           TEXT NOT NULL,
+    b           TEXT NOT NULL,
+    status_a    TEXT NOT NULL,
+    status_b    TEXT NOT NULL,
+    diff        REAL,
+    wall_s      REAL NOT NULL,
+    log_dir_a   TEXT NOT NULL DEFAULT '',
+    log_dir_b   TEXT NOT NULL DEFAULT '',
+    created     TEXT NOT NULL,
+    UNIQUE (campaign_id, idx, spec_a, spec_b, repeat)
+)
+"""
+
+_ADDITIVE = (_CONFIRMATIONS, *_FIDELITY, _PROMOTIONS)
 
 
 class StoreError(InputError):
@@ -225,7 +312,8 @@ class Store:
                     self._db.execute(stmt)
                 self._db.execute("INSERT INTO meta (key, value) VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),))
                 self._db.execute("INSERT INTO meta (key, value) VALUES ('created', ?)", (_now(),))
-                self._db.execute(_CONFIRMATIONS)
+                for stmt in _ADDITIVE:
+                    self._db.execute(stmt)
                 return
             if "meta" not in tables:
                 raise StoreError.at(self.path, "meta", "not a cpsdiff results store (no meta table)")
@@ -242,8 +330,8 @@ class Store:
                                     f"({SCHEMA_VERSION}); use a newer cpsdiff to read it")
             if version < 1:
                 raise StoreError.at(self.path, "meta.schema_version", f"unknown schema version {version}")
-            if "confirmations" not in tables:
-                self._db.execute(_CONFIRMATIONS)
+            for stmt in _ADDITIVE:              # tables a later cpsdiff added: created, nothing else touched
+                self._db.execute(stmt)
 
     @property
     def schema_version(self) -> int:
@@ -435,6 +523,212 @@ class Store:
             out.append(StoredConfirmation(int(r[0]), int(r[1]), int(r[2]), ev, r[9], r[7], r[8], float(r[10]),
                                           r[11], r[12], r[13]))
         return out
+
+
+    # -- fidelity studies (harness/fidelity.py) -------------------------------------------------
+    def create_study(self, name: str, scenario_yaml: str, builtin_a: str, builtin_b: str, real_a: str, real_b: str,
+                     params: dict[str, Any] | None = None, status: str = "running") -> "FidelityStudy":
+        """Store a new fidelity study; names are unique (StoreError if `name` exists)."""
+        try:
+            with self._tx():
+                cur = self._db.execute(
+                    "INSERT INTO fidelity_studies (name, scenario, builtin_a, builtin_b, real_a, real_b, params,"
+                    " created, status) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                    (name, scenario_yaml, builtin_a, builtin_b, real_a, real_b, json.dumps(params or {}), _now(),
+                     status))
+        except sqlite3.IntegrityError:
+            raise StoreError.at(self.path, "fidelity_studies.name", f"a fidelity study named {name!r} already exists") from None
+        return self.study(int(cur.lastrowid))
+
+    _STUDY_COLS = "id, name, scenario, builtin_a, builtin_b, real_a, real_b, params, created, status"
+
+    @staticmethod
+    def _study_row(r: tuple) -> "FidelityStudy":
+        return FidelityStudy(int(r[0]), r[1], r[2], r[3], r[4], r[5], r[6], json.loads(r[7]), r[8], r[9])
+
+    def study(self, key: int | str) -> "FidelityStudy":
+        """The fidelity study with this id (int) or name (str); StoreError if there is none."""
+        col = "id" if isinstance(key, int) else "name"
+        r = self._db.execute(f"SELECT {self._STUDY_COLS} FROM fidelity_studies WHERE {col} = ?", (key,)).fetchone()
+        if r is None:
+            raise StoreError.at(self.path, "fidelity study", f"no fidelity study {key!r}")
+        return self._study_row(r)
+
+    def find_study(self, name: str) -> "FidelityStudy | None":
+        """The fidelity study with this name, or None."""
+        r = self._db.execute(f"SELECT {self._STUDY_COLS} FROM fidelity_studies WHERE name = ?", (name,)).fetchone()
+        return None if r is None else self._study_row(r)
+
+    def studies(self) -> list["FidelityStudy"]:
+        """All fidelity studies, oldest first."""
+        return [self._study_row(r) for r in
+                self._db.execute(f"SELECT {self._STUDY_COLS} FROM fidelity_studies ORDER BY id")]
+
+    def set_study_status(self, study_id: int, status: str) -> None:
+        """Record a study's status (running, done, interrupted, failed)."""
+        with self._tx():
+            self._db.execute("UPDATE fidelity_studies SET status = ? WHERE id = ?", (status, study_id))
+
+    def add_study_inputs(self, study_id: int, inputs: list[tuple[str, str, Input, str]]) -> None:
+        """Append inputs (key, label, input, setup scenario text) to a study, in one transaction, after the
+        stored ones; a key already stored is skipped (the caller checks it is the same input)."""
+        with self._tx():
+            have = {r[0] for r in self._db.execute("SELECT key FROM fidelity_inputs WHERE study_id = ?", (study_id,))}
+            nxt = int(self._db.execute("SELECT COALESCE(MAX(idx) + 1, 0) FROM fidelity_inputs WHERE study_id = ?",
+                                       (study_id,)).fetchone()[0])
+            for key, label, inp, setup in inputs:
+                if key in have:
+                    continue
+                self._db.execute("INSERT INTO fidelity_inputs (study_id, idx, key, label, input, setup, created)"
+                                 " VALUES (?, ?, ?, ?, ?, ?, ?)",
+                                 (study_id, nxt, key, label, json.dumps(input_to_dict(inp)), setup, _now()))
+                have.add(key)
+                nxt += 1
+
+    def study_inputs(self, study_id: int) -> list["FidelityInput"]:
+        """A study's inputs in index order."""
+        return [FidelityInput(int(r[0]), int(r[1]), r[2], r[3], input_from_dict(json.loads(r[4])), r[5])
+                for r in self._db.execute("SELECT study_id, idx, key, label, input, setup FROM fidelity_inputs"
+                                          " WHERE study_id = ? ORDER BY idx", (study_id,))]
+
+    def fidelity_dir(self, study_id: int, idx: int, pair: str, repeat: int) -> Path:
+        """Folder of one fidelity flight's files: `<db>.runs/fidelity/<study id>/<idx>/<pair>/<repeat>/`."""
+        return (Path(f"{os.fspath(self.path)}.runs") / "fidelity" / str(int(study_id)) / str(int(idx)) / pair
+                / str(int(repeat)))
+
+    def add_fidelity_run(self, study_id: int, idx: int, pair: str, repeat: int, evaluation: Evaluation,
+                         phases: dict[str, Any] | None = None) -> None:
+        """Store one fidelity flight atomically; DuplicateEvaluation if (idx, pair, repeat) is already stored."""
+        if pair not in PAIRS:
+            raise ValueError(f"pair: expected one of {PAIRS}, got {pair!r}")
+        ev = evaluation
+        row = (study_id, int(idx), pair, int(repeat), str(int(ev.seed)), json.dumps(ev.a.to_dict()),
+               json.dumps(ev.b.to_dict()), ev.a.status.value, ev.b.status.value, ev.diff, float(ev.wall_s),
+               self._relative(ev.a.log_dir), self._relative(ev.b.log_dir), json.dumps(phases or {}), _now())
+        try:
+            with self._tx():
+                self._db.execute(
+                    "INSERT INTO fidelity_runs (study_id, idx, pair, repeat, seed, a, b, status_a, status_b, diff,"
+                    " wall_s, log_dir_a, log_dir_b, phases, created) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?,"
+                    " ?, ?)", row)
+        except sqlite3.IntegrityError as exc:
+            if "UNIQUE" in str(exc):
+                raise DuplicateEvaluation.at(self.path, "fidelity_runs.repeat",
+                                             f"{pair} flight {repeat} of input {idx} of study {study_id}"
+                                             " is already stored") from None
+            raise StoreError.at(self.path, "fidelity_runs.study_id", f"no fidelity study {study_id!r}") from None
+
+    def fidelity_runs(self, study_id: int) -> list["FidelityRun"]:
+        """A study's flights, by input index, pair (builtin first) and repeat."""
+        out = []
+        for r in self._db.execute(
+                "SELECT study_id, idx, pair, repeat, seed, a, b, diff, wall_s, phases, created FROM fidelity_runs"
+                " WHERE study_id = ? ORDER BY idx, pair, repeat", (study_id,)):
+            out.append(FidelityRun(int(r[0]), int(r[1]), r[2], int(r[3]), int(r[4]),
+                                   RunResult.from_dict(json.loads(r[5])), RunResult.from_dict(json.loads(r[6])),
+                                   r[7], float(r[8]), json.loads(r[9] or "{}"), r[10]))
+        return out
+
+    # -- promotions (harness/promote.py) -------------------------------------------------------
+    def promote_dir(self, campaign_id: int, tag: str, idx: int, repeat: int) -> Path:
+        """Folder of one promoted flight's files: `<db>.runs/<campaign id>/promote/<tag>/<idx>/<repeat>/`."""
+        return (Path(f"{os.fspath(self.path)}.runs") / str(int(campaign_id)) / "promote" / tag / str(int(idx))
+                / str(int(repeat)))
+
+    def add_promotion(self, campaign_id: int, idx: int, spec_a: str, spec_b: str, repeat: int,
+                      evaluation: Evaluation) -> None:
+        """Store one promoted flight atomically; DuplicateEvaluation if it is already stored."""
+        ev = evaluation
+        row = (campaign_id, int(idx), spec_a, spec_b, int(repeat), json.dumps(input_to_dict(ev.input)),
+               str(int(ev.seed)), json.dumps(ev.a.to_dict()), json.dumps(ev.b.to_dict()), ev.a.status.value,
+               ev.b.status.value, ev.diff, float(ev.wall_s), self._relative(ev.a.log_dir),
+               self._relative(ev.b.log_dir), _now())
+        try:
+            with self._tx():
+                self._db.execute(
+                    "INSERT INTO promotions (campaign_id, idx, spec_a, spec_b, repeat, input, seed, a, b, status_a,"
+                    " status_b, diff, wall_s, log_dir_a, log_dir_b, created) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?,"
+                    " ?, ?, ?, ?, ?, ?)", row)
+        except sqlite3.IntegrityError as exc:
+            if "UNIQUE" in str(exc):
+                raise DuplicateEvaluation.at(self.path, "promotions.repeat",
+                                             f"promotion {repeat} of evaluation {idx} of campaign {campaign_id}"
+                                             f" on {spec_a} / {spec_b} is already stored") from None
+            raise StoreError.at(self.path, "promotions.campaign_id", f"no campaign {campaign_id!r}") from None
+
+    def promotions(self, campaign_id: int) -> list["StoredPromotion"]:
+        """A campaign's promoted flights, by pair, evaluation index and repeat."""
+        out = []
+        for r in self._db.execute(
+                "SELECT campaign_id, idx, spec_a, spec_b, repeat, input, seed, a, b, diff, wall_s, created"
+                " FROM promotions WHERE campaign_id = ? ORDER BY spec_a, spec_b, idx, repeat", (campaign_id,)):
+            ev = Evaluation(input_from_dict(json.loads(r[5])), RunResult.from_dict(json.loads(r[7])),
+                            RunResult.from_dict(json.loads(r[8])), seed=int(r[6]), wall_s=float(r[10]))
+            out.append(StoredPromotion(int(r[0]), int(r[1]), r[2], r[3], int(r[4]), ev, r[9], float(r[10]), r[11]))
+        return out
+
+
+PAIRS = ("builtin", "real")
+
+
+@dataclass(frozen=True)
+class FidelityStudy:
+    """One stored fidelity study: the built-in pair (from its scenario), the real pair, where its inputs came from."""
+
+    id: int
+    name: str
+    scenario_yaml: str
+    builtin_a: str
+    builtin_b: str
+    real_a: str
+    real_b: str
+    params: dict[str, Any]
+    created: str
+    status: str
+
+
+@dataclass(frozen=True)
+class FidelityInput:
+    """One input of a study: its index, stable key, label, the input and the scenario text it is flown with."""
+
+    study_id: int
+    idx: int
+    key: str
+    label: str
+    input: Input
+    setup: str
+
+
+@dataclass(frozen=True)
+class FidelityRun:
+    """One stored fidelity flight: input idx flown on the built-in or the real pair (repeat r)."""
+
+    study_id: int
+    idx: int
+    pair: str
+    repeat: int
+    seed: int
+    a: RunResult
+    b: RunResult
+    diff: float | None
+    wall_s: float
+    phases: dict[str, Any]
+    created: str
+
+
+@dataclass(frozen=True)
+class StoredPromotion:
+    """One stored promoted flight: evaluation idx of a campaign flown on the pair (spec_a, spec_b), repeat r."""
+
+    campaign_id: int
+    idx: int
+    spec_a: str
+    spec_b: str
+    repeat: int
+    evaluation: Evaluation
+    diff: float | None
+    wall_s: float
+    created: str
 
 
 class _Transaction:
