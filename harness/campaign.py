@@ -476,6 +476,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--confirm", action=argparse.BooleanOptionalAction, default=True,   # harness/confirm.py
                    help="at the end, fly the best search.confirm.top_k inputs search.confirm.repeats times again "
                         "and report each one's Diff as mean and spread (default: on)")
+    # harness/promote.py: multi-fidelity search, the best findings flown on another pair (the real autopilots)
+    p.add_argument("--promote-a", metavar="SPEC", help="after the campaign, fly its best findings on this "
+                                                       "controller A (with --promote-b; default: search.promote.a)")
+    p.add_argument("--promote-b", metavar="SPEC", help="... against this controller B (default: search.promote.b)")
+    p.add_argument("--promote-top", type=int, metavar="K", help="how many findings are promoted (default: "
+                                                                "search.promote.top_k, 5; 0: none)")
+    p.add_argument("--promote-repeats", type=int, metavar="R", help="flights of each on that pair (default: "
+                                                                    "search.promote.repeats, 3)")
 
 
 def parse_params(items: list[str]) -> dict[str, Any]:
@@ -617,6 +625,8 @@ def cli_main(args: argparse.Namespace) -> int:
     if why := store_path_problem(db):           # before anything is created or started
         raise InputError(f"--db {db}: {why}")
     params = parse_params(args.param)
+    from harness import promote                  # --promote-*: checked before anything is stored or flown
+    promotion = promote.settings_from_args(args, scenario)
     live = _LiveLine(sys.stderr)          # the stderr of now (the default was bound at import)
     viz = None                                   # --viz: harness/viz's search view
     if getattr(args, "viz", None):
@@ -655,15 +665,28 @@ def cli_main(args: argparse.Namespace) -> int:
             print("cpsdiff search: confirmation interrupted; the campaign and every finished re-flight are stored "
                   "(continue with cpsdiff confirm)", file=sys.stderr)
             return 130
+    promoted = None
+    if promotion is not None:
+        try:
+            promoted = promote.after_search(summary, promotion, workers=workers, instance_base=args.instance_base,
+                                            progress=lambda msg: print(msg, file=sys.stderr, flush=True))
+        except KeyboardInterrupt:
+            print("cpsdiff search: promotion interrupted; the campaign and every finished promoted flight are "
+                  "stored (continue with --resume or cpsdiff promote)", file=sys.stderr)
+            return 130
     if args.json:
         out = summary.to_json()
         if found is not None:
             out["confirmation"] = [f.to_json() for f in found]
+        if promoted is not None:
+            out["promotion"] = [p.to_json() for p in promoted]
         print(json.dumps(out))
     else:
         print(format_summary(summary))
         if found is not None:
             print(confirm.format_findings(found))
+        if promoted is not None:
+            print(promote.format_promoted(promoted))
     if viz:
         viz.hold()                               # --viz serve: keep serving (KEEP_S s, or until Ctrl-C)
     return 0

@@ -121,10 +121,19 @@ def _add_fidelity(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=fidelity.cli_main)
 
 
+def _add_promote(sub: argparse._SubParsersAction) -> None:
+    from harness import promote
+
+    p = sub.add_parser("promote", help="fly a campaign's best findings on another pair (the real autopilots) "
+                                       "and store each one's Diff there (multi-fidelity search)")
+    promote.add_arguments(p)
+    p.set_defaults(func=promote.cli_main)
+
+
 # Each entry adds one subcommand; later modules register theirs here.
 SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_bench, _add_sitl, _add_physics, _add_fly, _add_search,
                                                                    _add_report, _add_confirm, _add_minimize,
-                                                                   _add_fidelity]
+                                                                   _add_fidelity, _add_promote]
 
 
 def build_parser() -> argparse.ArgumentParser:

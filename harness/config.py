@@ -620,6 +620,39 @@ class ConfirmParams:
 
 
 @dataclass(frozen=True)
+class PromoteParams:
+    """Promotion (multi-fidelity search, harness/promote.py): after the campaign, its top_k findings are
+    flown `repeats` times on the pair (a, b), e.g. the real autopilots; off while a and b are empty."""
+
+    a: str = ""
+    b: str = ""
+    top_k: int = 5
+    repeats: int = 3
+
+    def __post_init__(self) -> None:
+        from harness.launch import parse_spec  # the launcher owns the SPEC grammar
+
+        if bool(self.a.strip()) != bool(self.b.strip()):
+            missing = "b" if self.a.strip() else "a"
+            raise FieldError(missing, "missing: promotion needs both a and b (the pair the findings are flown on)")
+        for name in ("a", "b"):
+            if getattr(self, name).strip():
+                try:
+                    parse_spec(getattr(self, name), where=name)
+                except InputError as exc:
+                    raise FieldError(name, str(exc).removeprefix(f"{name}: ")) from None
+        if self.top_k < 0:
+            raise FieldError("top_k", f"must be 0 or more, got {self.top_k}")
+        if self.repeats < 1:
+            raise FieldError("repeats", f"must be at least 1, got {self.repeats}")
+
+    @property
+    def enabled(self) -> bool:
+        """Whether a pair is given and at least one finding is to be promoted."""
+        return bool(self.a.strip()) and self.top_k > 0
+
+
+@dataclass(frozen=True)
 class SearchDefaults:
     """Defaults of `cpsdiff search` for this scenario (the command line overrides them)."""
 
@@ -630,6 +663,7 @@ class SearchDefaults:
     ar: ARParams = field(default_factory=ARParams)
     hcrr: HCRRParams = field(default_factory=HCRRParams)
     confirm: ConfirmParams = field(default_factory=ConfirmParams)
+    promote: PromoteParams = field(default_factory=PromoteParams)
 
     def __post_init__(self) -> None:
         if not self.algorithm.strip():

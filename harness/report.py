@@ -150,7 +150,7 @@ def load(dbs: Sequence[str | Path]) -> tuple[list[CampaignData], list[CampaignDa
         seen.add(key)
         with Store(db) as store:
             camps = store.campaigns()
-            if not camps:
+            if not camps and not store.studies():        # a store of fidelity studies only is reported too
                 raise InputError.at(db, "campaigns", "no campaign stored")
             for c in camps:
                 try:
@@ -160,12 +160,18 @@ def load(dbs: Sequence[str | Path]) -> tuple[list[CampaignData], list[CampaignDa
                 data = CampaignData(db, c, sc, store.evaluations(c.id), store.status_counts(c.id),
                                     findings(store, c.id))
                 (minimized if c.algorithm == MINIMIZE_ALGORITHM else search).append(data)
-    if not search:
+    if not search and not any(_has_studies(db) for db in dbs):
         raise InputError.at(dbs[0], "campaigns", "no search campaign stored")
     scenarios = {c.scenario_name for c in search}
     for c in search:
         c.label = c.algorithm if len(scenarios) <= 1 else f"{c.algorithm} ({c.scenario_name or '?'})"
     return search, minimized
+
+
+def _has_studies(db: str | Path) -> bool:
+    from harness.fidelity_report import has_studies
+
+    return has_studies(db)
 
 
 def group(campaigns: Sequence[CampaignData]) -> dict[str, list[CampaignData]]:
@@ -744,6 +750,8 @@ def write_report(dbs: Sequence[str | Path], out: str | Path, *, at: Sequence[int
     if dpi < 50:
         raise InputError(f"--dpi: must be at least 50, got {dpi}")
     campaigns, minimized = load(dbs)
+    if not campaigns:                       # fidelity studies only (harness/fidelity.py)
+        return _write_fidelity_only(dbs, Path(out), dpi, write_html)
     groups = group(campaigns)
     cols = colours(list(groups))
     out = Path(out)
@@ -922,6 +930,13 @@ def write_report(dbs: Sequence[str | Path], out: str | Path, *, at: Sequence[int
         doc.table(["campaign", "source", "items", "source Diff", "required", "Diff", "mission"], mrows,
                   right=(3, 4, 5))
 
+    from harness.fidelity_report import fidelity_section, load_studies, promotion_section
+
+    promotion_section(doc, campaigns)                  # harness/promote.py: the findings on the real pair
+    studies = load_studies(dbs)                        # harness/fidelity.py: the built-ins against the real ones
+    if studies:
+        figs += fidelity_section(doc, studies, out, dpi, multi_db)
+
     md = out / "report.md"
     md.write_text(doc.markdown(), encoding="utf-8")
     html_path = None
@@ -930,6 +945,31 @@ def write_report(dbs: Sequence[str | Path], out: str | Path, *, at: Sequence[int
         html_path.write_text(doc.html(out, "cpsdiff report"), encoding="utf-8")
     text = text_table(header, body)
     return ReportResult(out, figs, md, html_path, missions, text, points, rows, finding)
+
+
+def _write_fidelity_only(dbs: Sequence[str | Path], out: Path, dpi: int, write_html: bool) -> ReportResult:
+    """The report of stores that hold fidelity studies and no search campaign."""
+    from harness.fidelity_report import fidelity_section, load_studies
+
+    if out.exists() and not out.is_dir():
+        raise InputError.at(out, "", "--out: exists and is not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    studies = load_studies(dbs)
+    doc = Doc()
+    doc.h(1, "cpsdiff report")
+    doc.p(f"Generated {datetime.now(timezone.utc).isoformat(timespec='seconds')} from "
+          f"{', '.join(f'`{d}`' for d in dict.fromkeys(str(d) for d in dbs))}: {len(studies)} fidelity studies, "
+          "no search campaign.")
+    figs = fidelity_section(doc, studies, out, dpi, len({s.db for s in studies}) > 1)
+    md = out / "report.md"
+    md.write_text(doc.markdown(), encoding="utf-8")
+    html_path = None
+    if write_html:
+        html_path = out / "report.html"
+        html_path.write_text(doc.html(out, "cpsdiff report"), encoding="utf-8")
+    lines = [f"fidelity {s.name}: A |energy err| median {_p(s.a.energy.median_abs)}, B {_p(s.b.energy.median_abs)}, "
+             f"Diff Spearman {'-' if s.diff_spearman is None else f'{s.diff_spearman:.3f}'}" for s in studies]
+    return ReportResult(out, figs, md, html_path, [], "\n".join(lines))
 
 
 # -- the command line ----------------------------------------------------------------------------
@@ -955,7 +995,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def cli_main(args: argparse.Namespace) -> int:
     """`cpsdiff report`."""
     r = write_report(args.db, args.out, at=args.at, dpi=args.dpi, write_html=not args.no_html)
-    print("average best Diff per algorithm:")
+    if r.rows:                                  # (a store of fidelity studies only has no campaign table)
+        print("average best Diff per algorithm:")
     print(r.summary_text)
     if r.finding is not None:
         f = r.finding
