@@ -198,7 +198,7 @@ def run_campaign(scenario, algorithm: str, iterations: int | None, seed: int, db
                  progress: Callable[[Progress], None] | None = None,
                  warn: Callable[[str], None] | None = None,
                  on_evaluation: Callable[[int, Evaluation], None] | None = None,
-                 native_logs: bool = False) -> CampaignSummary:
+                 native_logs: bool = False, instances_per_worker: int | None = None) -> CampaignSummary:
     """Create (or, with resume, continue) a campaign and run it to `iterations` stored evaluations.
 
     `native_logs`: keep the autopilots' own logs (PX4 ULog, ArduCopter DataFlash) of every run (off
@@ -211,6 +211,8 @@ def run_campaign(scenario, algorithm: str, iterations: int | None, seed: int, db
     `ray_options` (cpus_per_task, logs, max_retries, ...); `workers` None: the cluster's task slots.
     `on_evaluation(idx, evaluation)` is called for every evaluation as it is accounted (replayed ones
     too), in index order: the Rerun search view (harness.viz.open_search_viz) hooks in here.
+    `instances_per_worker`: SITL instance numbers each local worker takes from `instance_base`
+    (default harness.executor.INSTANCES_PER_WORKER, 40).
     Raises InputError for bad input (before anything is stored or flown).
     """
     from harness import search
@@ -241,7 +243,10 @@ def run_campaign(scenario, algorithm: str, iterations: int | None, seed: int, db
                 executor = RayExecutor(ray_address, workers, setup_of(scenario, native_logs),
                                        instance_base=instance_base, **dict(ray_options or {}))
             else:
-                executor = LocalExecutor(workers or 1, setup_of(scenario, native_logs), instance_base=instance_base)
+                from harness.executor import INSTANCES_PER_WORKER
+
+                executor = LocalExecutor(workers or 1, setup_of(scenario, native_logs), instance_base=instance_base,
+                                         per_worker=instances_per_worker or INSTANCES_PER_WORKER)
         except InputError:                      # names its own flag (--ray-address, ...)
             raise
         except ValueError as exc:
@@ -455,6 +460,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="algorithm parameter, e.g. --param k=20 for ar (repeatable)")
     p.add_argument("--instance-base", type=int, default=0,
                    help="first SITL instance number (ports); worker w uses base + 40 w ...")
+    p.add_argument("--instances-per-worker", type=int, default=None, metavar="N",
+                   help="SITL instance numbers each local worker takes (default 40; a paired run needs 2, more "
+                        "let a start that finds a port taken retry elsewhere), to fit several campaigns in 0..500")
     # issue 8: where the paired runs fly (harness/executor_ray.py, docs/ray.md)
     p.add_argument("--executor", choices=("local", "ray"), default="local",
                    help="local: a process pool on this machine (default); ray: one Ray task per evaluation")
@@ -621,6 +629,9 @@ def cli_main(args: argparse.Namespace) -> int:
         raise InputError(f"--iterations: must be at least 1, got {args.iterations}")
     if args.instance_base < 0:
         raise InputError(f"--instance-base: must be 0 or more, got {args.instance_base}")
+    per_worker = getattr(args, "instances_per_worker", None)
+    if per_worker is not None and per_worker < 2:
+        raise InputError(f"--instances-per-worker: must be at least 2 (a paired run flies two), got {per_worker}")
     db = args.db or os.path.join("results", f"{scenario.name or 'scenario'}-{algorithm}.db")
     if why := store_path_problem(db):           # before anything is created or started
         raise InputError(f"--db {db}: {why}")
@@ -638,7 +649,7 @@ def cli_main(args: argparse.Namespace) -> int:
                                resume=args.resume,
                                name=args.name, params=params, instance_base=args.instance_base, progress=live,
                                on_evaluation=viz.evaluation if viz else None,
-                               native_logs=getattr(args, "native_logs", False))
+                               native_logs=getattr(args, "native_logs", False), instances_per_worker=per_worker)
     except KeyboardInterrupt:
         live.end()
         print("cpsdiff search: interrupted; every finished evaluation is stored (continue with --resume)",
