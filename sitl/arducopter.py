@@ -35,7 +35,7 @@ from sitl.control.mixer import ardupilot_mix
 from sitl.control.pid import PID
 from sitl.control.scurve import SCurve, advance_legs
 from sitl.control.shaping import shape_pos_vel_accel, shape_pos_vel_accel_2d, shape_vel_accel
-from sitl.core import Estimate, LandedState, MissionState, NavItem, StackEvents
+from sitl.core import Estimate, LandedState, MissionState, NavItem, Renamed, StackEvents
 
 CMD_WAYPOINT = 16
 CMD_LOITER_TIME = 19
@@ -104,11 +104,17 @@ _pi = math.pi
 _tau = 2.0 * math.pi
 
 
+# Spellings newer ArduPilot uses for parameters this built-in keeps under their 4.6 names: master
+# after the shared build (AC_WPNav's "SPD", index 14, m/s, "0 was SPEED") replaced WPNAV_SPEED (cm/s).
+RENAMED: Mapping[str, Renamed] = MappingProxyType({"WP_SPD": Renamed("WPNAV_SPEED", 100.0)})
+
+
 class ArduCopterStack:
     """ArduCopter-like modes, arming, mission execution, navigation and control (see module doc)."""
 
     family = "arducopter"
     defaults: Mapping[str, float] = MappingProxyType(DEFAULTS)   # what param.pck?withdefaults=1 reports
+    renamed: Mapping[str, Renamed] = RENAMED                      # accepted on PARAM_SET / READ and in SPECs
 
     def __init__(self, params: dict[str, float] | None = None, *, rate_hz: float = 400.0):
         self.params: dict[str, float] = dict(DEFAULTS)

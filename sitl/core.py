@@ -81,6 +81,22 @@ class StackEvents:
         self.texts.clear()
 
 
+@dataclass(frozen=True)
+class Renamed:
+    """A parameter another version of the family spells differently: `name` = `factor` x `value`."""
+
+    name: str          # the spelling this built-in keeps (and lists)
+    factor: float      # multiplies a value given in the other spelling's unit
+
+
+def param_spelling(stack: "FlightStack", name: str) -> tuple[str, float] | None:
+    """(kept name, factor) for a parameter `name` of `stack`, in its own or a renamed spelling, or None."""
+    if name in stack.params:
+        return name, 1.0
+    r = getattr(stack, "renamed", {}).get(name)
+    return (r.name, r.factor) if r is not None else None
+
+
 class FlightStack(Protocol):
     """A built-in autopilot's brain. All times are simulation seconds; motors are 0..1.
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 from aircraft.geo import Home
 from aircraft.wind import Wind
+from sitl.core import param_spelling
 from sitl.family import FAMILIES, Family
 from sitl.ports import builtin_ports
 from sitl.server import MavlinkServer, Telemetry
@@ -113,9 +114,9 @@ class SitlProcess:
         self.estimator = Estimator(opts.home, self.sensors)
         self.stack = make_stack(self.family, opts.home, opts.seed)
         for name, value in opts.params.items():
-            if name not in self.stack.params:
+            if not (spelt := param_spelling(self.stack, name)):
                 raise ValueError(f"unknown parameter {name!r} for {self.family.name}")
-            self.stack.set_param(name, value)
+            self.stack.set_param(spelt[0], value * spelt[1])
         ports = builtin_ports(opts.instance)
         gcs = opts.gcs or ("127.0.0.1", ports.gcs)
         self.tm = Telemetry(capacity_mah=opts.capacity_mah)

@@ -1,13 +1,13 @@
 """The built-in PX4-like flight stack (family "px4").
 
-Design (after PX4 v1.14/v1.15 multicopter, re-derived from its documented behaviour and parameters;
-see sitl/README.md for every default and its source):
+Design (after PX4 main multicopter with the rc.mc_defaults airframe defaults, re-derived from its
+documented behaviour and parameters; see sitl/README.md for every default and its source):
 
 * Navigator: mission items become a (previous, current, next) triplet; a waypoint is reached when
   the vehicle is within NAV_ACC_RAD horizontally and NAV_MC_ALT_RAD vertically, then its hold time
   runs; TAKEOFF climbs to max(item altitude, MIS_TAKEOFF_ALT); LAND flies to its position at the
-  current altitude first; yaw points toward the waypoint (MPC_YAW_MODE 0), rate-limited by
-  MPC_YAWRAUTO_MAX.
+  current altitude first; a waypoint's finite yaw (param4) is its heading, else yaw points toward
+  the waypoint (MPC_YAW_MODE 0); rate-limited by MPC_YAWRAUTO_MAX.
 * Trajectory (FlightTaskAuto + PositionSmoothing, 50 Hz): a velocity setpoint toward the current
   waypoint (or an L1-style crossing point while turning) whose speed is limited so that the vehicle
   can brake to the speed allowed at the waypoint, computed from the angle between the legs, the
@@ -59,7 +59,7 @@ DEFAULTS: dict[str, float] = {
     "MPC_Z_V_AUTO_UP": 3.0, "MPC_Z_V_AUTO_DN": 1.5, "MPC_Z_VEL_MAX_UP": 3.0, "MPC_Z_VEL_MAX_DN": 1.5,
     "MPC_ACC_UP_MAX": 4.0, "MPC_ACC_DOWN_MAX": 3.0,
     "MPC_TKO_SPEED": 1.5, "MPC_TKO_RAMP_T": 3.0, "MPC_LAND_SPEED": 0.7, "MPC_LAND_ALT1": 10.0,
-    "MPC_LAND_ALT2": 5.0, "MPC_YAWRAUTO_MAX": 45.0, "MPC_YAW_MODE": 0.0,
+    "MPC_LAND_ALT2": 5.0, "MPC_YAWRAUTO_MAX": 60.0, "MPC_YAW_MODE": 0.0,
     # position / velocity control
     "MPC_XY_P": 0.95, "MPC_XY_VEL_P_ACC": 1.8, "MPC_XY_VEL_I_ACC": 0.4, "MPC_XY_VEL_D_ACC": 0.2,
     "MPC_Z_P": 1.0, "MPC_Z_VEL_P_ACC": 4.0, "MPC_Z_VEL_I_ACC": 2.0, "MPC_Z_VEL_D_ACC": 0.0,
@@ -81,8 +81,10 @@ DEFAULTS: dict[str, float] = {
     "CA_ROTOR2_PX": 0.1515, "CA_ROTOR2_PY": -0.245, "CA_ROTOR2_KM": -0.05,
     "CA_ROTOR3_PX": -0.1515, "CA_ROTOR3_PY": 0.1875, "CA_ROTOR3_KM": -0.05,
     # navigator, RTL, commander
-    "NAV_ACC_RAD": 10.0, "NAV_MC_ALT_RAD": 0.8, "MIS_TAKEOFF_ALT": 2.5,
-    "RTL_RETURN_ALT": 60.0, "RTL_DESCEND_ALT": 30.0, "RTL_LAND_DELAY": 0.0, "RTL_MIN_DIST": 10.0,
+    # NAV_ACC_RAD, RTL_RETURN_ALT, RTL_DESCEND_ALT: ROMFS init.d/rc.mc_defaults (every multicopter
+    # airframe, 10016_none_iris included); the parameter defaults (10 m, 60 m, 30 m) are fixed-wing's
+    "NAV_ACC_RAD": 2.0, "NAV_MC_ALT_RAD": 0.8, "MIS_TAKEOFF_ALT": 2.5,
+    "RTL_RETURN_ALT": 30.0, "RTL_DESCEND_ALT": 10.0, "RTL_LAND_DELAY": 0.0, "RTL_MIN_DIST": 10.0,
     "RTL_CONE_ANG": 45.0,
     "COM_DISARM_LAND": 2.0, "COM_DISARM_PRFLT": 10.0, "COM_SPOOLUP_TIME": 1.0,
     "LNDMC_Z_VEL_MAX": 0.5, "LNDMC_XY_VEL_MAX": 1.5, "LNDMC_ROT_MAX": 20.0,
@@ -181,6 +183,7 @@ class Px4Stack:
         self._land_speed_sp = 0.0
         self._item_state = ""
         self._inside_t = None
+        self._item_yaw: float | None = None
         self._rtl_state = ""
         self._pending_arm_start = False
 
@@ -407,6 +410,7 @@ class Px4Stack:
 
     def _hold_here(self) -> None:
         """Loiter at the current position (AUTO.LOITER / POSCTL with centred sticks)."""
+        self._item_yaw = None
         p = self._pos()
         if self._landed:
             self._task = "idle"
@@ -463,6 +467,9 @@ class Px4Stack:
         self._inside_t = None
         p = self._pos()
         c = it.command
+        # a finite yaw (param4, degrees) in a waypoint is the heading PX4 flies it with; NaN: MPC_YAW_MODE
+        self._item_yaw = (math.radians(it.param4) if c in (CMD_WAYPOINT, CMD_LOITER_TIME) and
+                          math.isfinite(it.param4) else None)
         if c == CMD_TAKEOFF:
             alt = max(it.up_m, self.params["MIS_TAKEOFF_ALT"])
             if not self._landed and -p[2] >= alt - self.params["NAV_MC_ALT_RAD"]:
@@ -509,6 +516,7 @@ class Px4Stack:
         self._start_item(self._idx + 1)
 
     def _mission_finished(self) -> None:
+        self._item_yaw = None
         self._mstate = MissionState.COMPLETE
         self._text(6, "Mission finished" + (", landed" if self._landed else ", loitering"))
         if not self._landed:
@@ -575,6 +583,7 @@ class Px4Stack:
         self._task = "land"
 
     def _rtl_start(self) -> None:
+        self._item_yaw = None
         p = self._pos()
         if self._landed:
             self._task = "idle"
@@ -720,10 +729,20 @@ class Px4Stack:
             if self._tk_progress >= 1.0:
                 self._tk = TK_FLIGHT
 
+    def _low_takeoff(self) -> bool:
+        """Climbing in a takeoff below MPC_LAND_ALT1 above home, where PX4 limits the climb to MPC_TKO_SPEED."""
+        return self._task == "takeoff" and -self._pos()[2] < self.params["MPC_LAND_ALT1"]
+
     def _reset_traj_to_ground(self) -> None:
+        """FlightTaskAuto::reActivate on the ground: zero acceleration, 0.7 m/s *down*, at the vehicle.
+
+        PX4 re-activates the task until the takeoff ramp starts, so a climb begins by decelerating
+        that downward velocity at the ramp's acceleration (MPC_TKO_SPEED / MPC_TKO_RAMP_T).
+        """
         p = self._pos()
-        for i, ax in enumerate(self._traj):
-            ax.reset(0.0, 0.0, p[i])
+        self._traj[0].reset(0.0, 0.0, p[0])
+        self._traj[1].reset(0.0, 0.0, p[1])
+        self._traj[2].reset(0.0, 0.7, p[2])
         self._max_speed_prev = 0.0
 
     def _traj_limits(self, vz_sp: float) -> None:
@@ -734,9 +753,12 @@ class Px4Stack:
             ax.max_accel = p["MPC_ACC_HOR"]
             ax.max_vel = p["MPC_XY_VEL_MAX"]
         tz.max_jerk = p["MPC_JERK_AUTO"]
-        if self._task == "takeoff":
+        if self._low_takeoff():
+            # FlightTaskAuto::_updateTrajConstraints: the takeoff speed and the ramp's acceleration
+            # apply below MPC_LAND_ALT1 only, and the trajectory is held at the vehicle's altitude
             tz.max_vel = p["MPC_TKO_SPEED"]
-            tz.max_accel = p["MPC_ACC_UP_MAX"]
+            tz.max_accel = min(p["MPC_ACC_UP_MAX"], p["MPC_TKO_SPEED"] / max(p["MPC_TKO_RAMP_T"], 1e-3))
+            tz.x = self._pos()[2]
         elif vz_sp < 0.0:
             tz.max_vel = p["MPC_Z_V_AUTO_UP"]
             tz.max_accel = p["MPC_ACC_UP_MAX"]
@@ -760,6 +782,8 @@ class Px4Stack:
             self._yaw_sp = self._yaw_sp_prev = est.euler[2]
             self._yawspeed_sp = 0.0
             return
+        if task == "takeoff" and self._tk < TK_RAMPUP:
+            self._reset_traj_to_ground()
         prm = self.params
         pos_traj = (tx.x, ty.x, tz.x)
         vel_traj = (tx.v, ty.v, tz.v)
@@ -823,7 +847,9 @@ class Px4Stack:
         if task == "position":
             p = est.pos_ned
             d = math.hypot(target[0] - p[0], target[1] - p[1])
-            if d > max(acc_rad, 1.0) and prm["MPC_YAW_MODE"] == 0:
+            if self._item_yaw is not None:
+                self._yaw_sp = self._item_yaw
+            elif d > max(acc_rad, 1.0) and prm["MPC_YAW_MODE"] == 0:
                 self._yaw_sp = _atan2(target[1] - p[1], target[0] - p[0])
         yrm = math.radians(prm["MPC_YAWRAUTO_MAX"])
         dyaw = wrap_pi(self._yaw_sp - self._yaw_sp_prev)
@@ -888,9 +914,11 @@ class Px4Stack:
     def _max_z_speed(self, pos_traj, target, nxt) -> float:
         tz = self._traj[2]
         prm = self.params
-        vmax = prm["MPC_TKO_SPEED"] if self._task == "takeoff" else (
+        vmax = prm["MPC_TKO_SPEED"] if self._low_takeoff() else (
             prm["MPC_Z_V_AUTO_UP"] if target[2] < pos_traj[2] else prm["MPC_Z_V_AUTO_DN"])
         amax = prm["MPC_ACC_UP_MAX"] if target[2] < pos_traj[2] else prm["MPC_ACC_DOWN_MAX"]
+        if self._low_takeoff():
+            amax = min(amax, prm["MPC_TKO_SPEED"] / max(prm["MPC_TKO_RAMP_T"], 1e-3))
         arrival = 0.0
         if abs(target[2] - nxt[2]) > 0.001:
             sxy = math.hypot(pos_traj[0], pos_traj[1])
@@ -957,13 +985,13 @@ class Px4Stack:
                         k = (-b2 + _sqrt(max(0.0, b2 * b2 - 4 * a2 * c2))) / (2 * a2) if a2 > 1e-9 else 0.0
                         vsx, vsy = cvx + k * fx, cvy + k * fy
             vsz = (psp[2] - p[2]) * kp_z + vff[2]
-            up_lim = prm["MPC_Z_VEL_MAX_UP"]
-            if task == "takeoff":
-                up_lim = min(up_lim, prm["MPC_TKO_SPEED"])
+            # the flight task's constraint (1.2 x MPC_Z_V_AUTO_UP) within MPC_Z_VEL_MAX_UP
+            up_lim = min(prm["MPC_Z_VEL_MAX_UP"], 1.2 * prm["MPC_Z_V_AUTO_UP"])
             if self._tk == TK_RAMPUP:
-                # takeoff ramp: the allowed climb rate rises from "descend to zero thrust" to the takeoff speed
+                # takeoff ramp (Takeoff::updateRamp): the allowed climb rate rises from "descend to zero
+                # thrust" to that constraint
                 vz_init = -GRAVITY / max(prm["MPC_Z_VEL_P_ACC"], 0.1)
-                up_lim = vz_init + (prm["MPC_TKO_SPEED"] - vz_init) * self._tk_progress
+                up_lim = vz_init + (up_lim - vz_init) * self._tk_progress
             vsz = constrain(vsz, -up_lim, max(prm["MPC_Z_VEL_MAX_DN"], self._land_speed_sp))
             if self._ground_contact and task == "land":
                 vsx = vsy = 0.0

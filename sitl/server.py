@@ -21,7 +21,7 @@ from typing import Callable, Mapping, Sequence
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from aircraft.geo import Home, geodetic_from_ned
-from sitl.core import Estimate, FlightStack, LandedState, MissionState
+from sitl.core import Estimate, FlightStack, LandedState, MissionState, param_spelling
 from sitl.family import Family
 from sitl.mission_protocol import MissionServer
 
@@ -871,12 +871,18 @@ class MavlinkServer:
                 name = names[msg.param_index]
             if name in self.stack.params:
                 self._param_value(name, names.index(name), len(names), addr)
+            elif spelt := param_spelling(self.stack, name):
+                # a renamed spelling (another version of the family): answered in its own name and unit
+                self._param_value(name, 0xFFFF, len(names), addr, self.stack.params[spelt[0]] / spelt[1])
         elif kind == "PARAM_SET":
             name = _param_id(msg.param_id)
-            if name in self.stack.params and math.isfinite(msg.param_value):
-                self.stack.set_param(name, float(msg.param_value))
+            spelt = param_spelling(self.stack, name)
+            if spelt and math.isfinite(msg.param_value):
+                kept, factor = spelt
+                self.stack.set_param(kept, float(msg.param_value) * factor)
                 names = self._param_names()
-                self._param_value(name, names.index(name), len(names), addr)
+                index = names.index(name) if name in names else 0xFFFF
+                self._param_value(name, index, len(names), addr, self.stack.params[kept] / factor)
             else:
                 self.text(4, f"unknown parameter {name}")
         elif kind == "TIMESYNC":
@@ -893,8 +899,9 @@ class MavlinkServer:
     def _param_names(self) -> list[str]:
         return sorted(self.stack.params)
 
-    def _param_value(self, name: str, index: int, count: int, addr) -> None:
-        self.send(mavlink.MAVLink_param_value_message(name.encode(), float(self.stack.params[name]),
+    def _param_value(self, name: str, index: int, count: int, addr, value: float | None = None) -> None:
+        v = self.stack.params[name] if value is None else value
+        self.send(mavlink.MAVLink_param_value_message(name.encode(), float(v),
                                                       mavlink.MAV_PARAM_TYPE_REAL32, count, index), addr)
 
     # ------------------------------------------------------------------ commands

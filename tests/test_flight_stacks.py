@@ -331,8 +331,8 @@ def test_rtl_climbs_returns_and_lands(family):
     state, top = _run_until(stack, veh, est, lambda s: not stack.armed, 200.0)
     assert not stack.armed and state.on_ground
     assert math.hypot(state.pos_ned[0], state.pos_ned[1]) < 3.0
-    # RTL_ALT 15 m (ArduCopter) vs RTL_RETURN_ALT 60 m (PX4)
-    assert top == pytest.approx(15.0 if family == "arducopter" else 60.0, abs=1.0)
+    # RTL_ALT 15 m (ArduCopter) vs RTL_RETURN_ALT 30 m (PX4's multicopter default, rc.mc_defaults)
+    assert top == pytest.approx(15.0 if family == "arducopter" else 30.0, abs=1.0)
 
 
 @pytest.mark.parametrize("family", ["arducopter", "px4"])

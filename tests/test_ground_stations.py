@@ -496,3 +496,32 @@ def test_mavproxy_flies_a_whole_mission_on_the_arducopter_like(tmp_path):
         if sitl.poll() is None:
             os.killpg(sitl.pid, signal.SIGKILL)
         sitl.wait(10)
+
+
+# ---------------------------------------------------------------------- renamed parameters
+def _param(v: Vehicle, name: str) -> float | None:
+    v.drain()
+    v.conn.mav.param_request_read_send(v.conn.target_system or 1, 1, name.encode(), -1)
+    m = v.recv("PARAM_VALUE", cond=lambda m: m.param_id == name)
+    return None if m is None else m.param_value
+
+
+def test_a_renamed_parameter_is_taken_in_either_spelling(vehicles):
+    """WP_SPD (m/s, newer ArduPilot master) and WPNAV_SPEED (cm/s) are one setting on the ArduCopter-like."""
+    v = vehicles("arducopter", "--param", "WP_SPD=7.5")
+    assert _param(v, "WPNAV_SPEED") == pytest.approx(750.0)
+    assert _param(v, "WP_SPD") == pytest.approx(7.5)
+    v.conn.mav.param_set_send(v.conn.target_system or 1, 1, b"WP_SPD", 4.0, mavlink.MAV_PARAM_TYPE_REAL32)
+    ack = v.recv("PARAM_VALUE", cond=lambda m: m.param_id == "WP_SPD")
+    assert ack is not None and ack.param_value == pytest.approx(4.0)
+    assert _param(v, "WPNAV_SPEED") == pytest.approx(400.0)
+    # the list shows the kept spelling only, once
+    v.drain()
+    v.conn.mav.param_request_list_send(v.conn.target_system or 1, 1)
+    names = set()
+    while (m := v.recv("PARAM_VALUE", timeout=1.0)) is not None:
+        names.add(m.param_id)
+    assert "WPNAV_SPEED" in names and "WP_SPD" not in names
+    # the PX4-like has no such spelling
+    w = vehicles("px4")
+    assert _param(w, "WP_SPD") is None
