@@ -17,6 +17,7 @@ GROUPS: dict[str, str] = {
     "ray": "harness.bench_ray:ray",
     "viz": "harness.viz_bench:viz",
     "real": "aircraft.links.bench:real_autopilots",     # where the real binaries are (../shared/autopilots or env)
+    "fidelity": "harness.bench_fidelity:fidelity",      # built-ins vs real, and promotion vs a real campaign (same)
 }
 
 

@@ -49,7 +49,7 @@ def _cli(*args: str, timeout: float = 1800.0) -> subprocess.CompletedProcess:
 def _search(db: Path, *extra: str, iterations: int = 4, seed: int = 3) -> list[str]:
     return ["search", "--scenario", "scenarios/paper.yaml", "--algorithm", "random", "--iterations", str(iterations),
             "--seed", str(seed), "--db", str(db), "--workers", "2", "--no-confirm", "--instance-base", BASE,
-            "--instances-per-worker", "10", "--json", *extra]
+            "--instances-per-worker", "10", *extra]
 
 
 def _rows(db: Path) -> list[tuple]:
@@ -65,7 +65,7 @@ def test_search_promotes_its_top_findings_and_resume_flies_none_again(tmp_path):
     db = tmp_path / "p.db"
     args = _search(db, "--promote-a", "builtin:arducopter", "--promote-b", SLOW_B, "--promote-top", "2",
                    "--promote-repeats", "2")
-    r = _cli(*args)
+    r = _cli(*args, "--json")
     assert r.returncode == 0, r.stderr[-3000:]
     d = json.loads(r.stdout)
     promo = d["promotion"]
@@ -92,7 +92,7 @@ def test_search_promotes_its_top_findings_and_resume_flies_none_again(tmp_path):
         assert p["real_diff_mean"] != pytest.approx(p["builtin_diff"], abs=1e-3)
     rows = _rows(db)
 
-    again = _cli(*args[:args.index("--json")], "--resume", "--json")
+    again = _cli(*args, "--resume", "--json")
     assert again.returncode == 0, again.stderr[-3000:]
     assert "[promote" not in again.stderr
     assert json.loads(again.stdout)["promotion"] == promo
@@ -114,8 +114,9 @@ def test_a_search_killed_during_promotion_resumes_only_what_is_missing(tmp_path)
     args = _search(db, "--promote-a", "builtin:arducopter", "--promote-b", SLOW_B, "--promote-top", "2",
                    "--promote-repeats", "3", iterations=2, seed=5)
     args[args.index("--workers") + 1] = "1"
-    proc = subprocess.Popen([*CPSDIFF, *args], cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+    err = open(tmp_path / "killed.stderr", "w")
+    proc = subprocess.Popen([*CPSDIFF, *args], cwd=REPO, stdout=subprocess.DEVNULL, stderr=err,
+                            start_new_session=True)
     try:
         deadline = time.monotonic() + 900
         while time.monotonic() < deadline and proc.poll() is None:
@@ -126,14 +127,15 @@ def test_a_search_killed_during_promotion_resumes_only_what_is_missing(tmp_path)
                 except sqlite3.OperationalError:           # the table does not exist yet
                     pass
             time.sleep(0.5)
-        assert proc.poll() is None, "the search ended before it could be killed: " + proc.stderr.read()[-2000:]
+        assert proc.poll() is None, ("the search ended before it could be killed: "
+                                     + (tmp_path / "killed.stderr").read_text()[-2000:])
         os.kill(proc.pid, signal.SIGKILL)                  # the harness only: its workers and SITLs go by themselves
         proc.wait(30)
     finally:
         if proc.poll() is None:
             os.kill(proc.pid, signal.SIGKILL)
             proc.wait(30)
-        proc.stderr.close()
+        err.close()
     kept = _rows(db)
     assert 2 <= len(kept) < 6
     deadline = time.monotonic() + 30
@@ -141,7 +143,7 @@ def test_a_search_killed_during_promotion_resumes_only_what_is_missing(tmp_path)
         time.sleep(0.5)
     assert not sitl_processes(under=str(tmp_path))
 
-    r = _cli(*args[:args.index("--json")], "--resume", "--json")
+    r = _cli(*args, "--resume", "--json")
     assert r.returncode == 0, r.stderr[-3000:]
     assert r.stderr.count("[promote") == 6 - len(kept)
     rows = _rows(db)
@@ -160,7 +162,7 @@ def test_scenario_promote_section_and_cpsdiff_promote_on_an_existing_campaign(tm
     db = tmp_path / "s.db"
     args = _search(db, iterations=2, seed=6)
     args[args.index("scenarios/paper.yaml")] = str(sc)
-    r = _cli(*args)
+    r = _cli(*args, "--json")
     assert r.returncode == 0, r.stderr[-3000:]
     (p,) = json.loads(r.stdout)["promotion"]
     assert p["a"] == "builtin:arducopter" and p["b"] == SLOW_B and p["repeats"] == 1
