@@ -44,6 +44,20 @@ real: $(STAMP)
 	$(CPSDIFF) fly --scenario scenarios/fig3.yaml --mission horizontal --a arducopter:$(abspath $(AC)) \
 	    --b px4:$(abspath $(PX4)) --out $(DEMO)/real-horizontal
 
+# Fidelity of the built-ins against the real autopilots (AC, PX4 below): Fig. 3's missions and
+# FIDELITY_N paper-space inputs (the first of a random campaign with seed 1), each flown once on the
+# built-in pair and FIDELITY_REPEATS times on the real pair, into $(RESULTS)/fidelity.db (re-running
+# continues it), then its report. Slow: about an hour on two workers (docs/fidelity.md).
+FIDELITY_N       ?= 30
+FIDELITY_REPEATS ?= 2
+.PHONY: fidelity
+fidelity: $(STAMP)
+	@mkdir -p $(RESULTS)
+	$(CPSDIFF) fidelity --scenario scenarios/fig3.yaml --sample $(FIDELITY_N) --seed 1 --space scenarios/paper.yaml \
+	    --real-a arducopter:$(abspath $(AC)) --real-b px4:$(abspath $(PX4)) --repeats $(FIDELITY_REPEATS) \
+	    $(if $(WORKERS),--workers $(WORKERS)) --db $(RESULTS)/fidelity.db --resume
+	@$(call REPORT,$(RESULTS)/fidelity.db,$(RESULTS)/fidelity-report)
+
 # -- search campaigns ----------------------------------------------------------------------------
 # make random | hcrr | ar | tpe | cmaes   one campaign: ITER evaluations, seed SEED, on SCENARIO,
 #                                         stored in results/<algorithm>.db, then its report
