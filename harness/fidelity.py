@@ -39,7 +39,7 @@ import math
 import shutil
 import sys
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -263,7 +263,7 @@ def run_study(scenario, inputs: Sequence[StudyInput], real_a: str, real_b: str, 
                 groups.setdefault((td.pair, td.setup), []).append(td)
             done = 0
             for (pair, setup_text), tds in groups.items():
-                setup_sc = cache[setup_text]
+                setup_sc = _scenario_of_text(setup_text, cache, f"{db}: study {name!r}: an input's scenario")
                 pa, pb = (builtin_a, builtin_b) if pair == "builtin" else (spec_ra, spec_rb)
                 setup = _flight_setup(setup_sc, pa, pb)
                 jobs, where = [], {}

@@ -326,3 +326,13 @@ def test_real_pair_two_paper_inputs_two_flights_each(tmp_path):
         assert f["phases"]["takeoff"]["real_mah"] > 0 and f["phases"]["landing"]["real_mah"] > 0
     assert d["diff_n"] == 2
     assert not real_processes(str(tmp_path))
+
+
+def test_bench_best_real_diff_reached_by_a_time():
+    from harness.bench_fidelity import best_by
+
+    events = [(10.0, 0.20), (30.0, 0.50), (20.0, 0.30)]
+    assert best_by(events, 5.0) is None
+    assert best_by(events, 10.0) == 0.20
+    assert best_by(events, 25.0) == 0.30
+    assert best_by(events, math.inf) == 0.50
