@@ -173,8 +173,8 @@ def run_phases_of(ev: Evaluation, home) -> dict[str, Any]:
 def check_pair(builtin, real, flag: str) -> None:
     """InputError (naming the flag) unless the real controller is of the built-in's family."""
     if builtin.family != real.family:
-        raise InputError(f"{flag}: {real.label} is a {real.family}; the built-in it is measured against "
-                         f"({builtin.label}) is a {builtin.family}")
+        raise InputError(f"{flag}: {real.label} is of family {real.family}, not {builtin.family} like the "
+                         f"built-in it is measured against ({builtin.label})")
 
 
 def run_study(scenario, inputs: Sequence[StudyInput], real_a: str, real_b: str, db: str | Path, *,

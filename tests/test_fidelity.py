@@ -254,7 +254,7 @@ def test_inputs_from_a_campaign_database_and_more_inputs_on_resume(tmp_path):
 def test_bad_input_is_one_line_naming_the_flag_or_field(tmp_path):
     cases = [
         (("--scenario", "scenarios/smoke.yaml", "--real-a", "builtin:arducopter", "--real-b", "builtin:arducopter"),
-         "--real-b: builtin:arducopter is a arducopter"),
+         "--real-b: builtin:arducopter is of family arducopter, not px4"),
         (("--scenario", "scenarios/smoke.yaml", "--sample", "2", "--real-a", "builtin:arducopter",
           "--real-b", "builtin:px4"), "scenarios/smoke.yaml: space: missing"),
         (("--scenario", "scenarios/fig3.yaml", "--mission", "nope", "--real-a", "builtin:arducopter",
@@ -302,9 +302,18 @@ def test_an_existing_store_gains_the_tables_and_keeps_its_data(tmp_path):
 
 
 # -- the real autopilots ------------------------------------------------------------------------------
+def loaded_machine_paper(tmp_path: Path) -> Path:
+    """scenarios/paper.yaml with the set-up and stall watchdogs relaxed: a real ArduCopter's 45 s settle
+    runs below real time on a loaded 2-core machine (the limits end stuck runs; they change no flight)."""
+    sc = tmp_path / "paper.yaml"
+    sc.write_text((REPO / "scenarios" / "paper.yaml").read_text()
+                  + "\nbudgets: {setup_s: 300, stall_s: 60, wall_time_s: 1800}\n")
+    return sc
+
+
 @need_real
 def test_real_pair_two_paper_inputs_two_flights_each(tmp_path):
-    r = _cli("fidelity", "--scenario", "scenarios/paper.yaml", "--sample", "2", "--seed", "1",
+    r = _cli("fidelity", "--scenario", str(loaded_machine_paper(tmp_path)), "--sample", "2", "--seed", "1",
              "--real-a", f"arducopter:{ARDUCOPTER}", "--real-b", f"px4:{PX4}", "--repeats", "2", "--workers", "2",
              "--db", str(tmp_path / "real.db"), "--instance-base", REAL_BASE, "--json", timeout=3000.0)
     assert r.returncode == 0, r.stderr[-3000:]

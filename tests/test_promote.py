@@ -210,8 +210,10 @@ def test_bad_promotion_input_is_one_line(tmp_path):
 
 @need_real
 def test_a_builtin_campaign_promoted_to_the_real_pair_is_stored_and_survives_resume(tmp_path):
+    from tests.test_fidelity import loaded_machine_paper
+
     db = tmp_path / "real.db"
-    args = ["search", "--scenario", "scenarios/paper.yaml", "--algorithm", "random", "--iterations", "3",
+    args = ["search", "--scenario", str(loaded_machine_paper(tmp_path)), "--algorithm", "random", "--iterations", "3",
             "--seed", "1", "--db", str(db), "--workers", "2", "--no-confirm", "--instance-base", REAL_BASE,
             "--instances-per-worker", "10", "--promote-a", f"arducopter:{ARDUCOPTER}", "--promote-b", f"px4:{PX4}",
             "--promote-top", "1", "--promote-repeats", "2"]
