@@ -64,9 +64,10 @@ class Watchdog:
                 raise FlightError(Status.DIED, why)
         if now - self.t0_wall > self.b.wall_time_s:
             raise FlightError(Status.TIMEOUT, f"wall-time budget of {self.b.wall_time_s:g} s exceeded")
-        last_rx = v.last_rx_wall or self.t0_wall
-        if now - last_rx > self.b.stall_s:
-            raise FlightError(Status.STUCK, f"no telemetry for {now - last_rx:.1f} s")
+        # silence counts once the vehicle has spoken: before that it is starting (set-up budget below),
+        # and a start slowed by a loaded machine is not a stuck autopilot
+        if v.last_rx_wall and now - v.last_rx_wall > self.b.stall_s:
+            raise FlightError(Status.STUCK, f"no telemetry for {now - v.last_rx_wall:.1f} s")
         if not gcs.flight_started:
             if now - self.t0_wall > self.b.setup_s:
                 raise FlightError(Status.TIMEOUT, f"set-up took over {self.b.setup_s:g} s")

@@ -226,6 +226,18 @@ def test_mavftp_serves_the_parameter_file_on_the_arducopter_like(vehicles):
     assert (r := ftp_recv(v)) is not None and (r.opcode, r.data[0]) == (NAK, ERR_FILE_NOT_FOUND)
 
 
+def test_opening_the_parameter_file_sends_the_banner(vehicles):
+    """ArduPilot names firmware and frame when a ground station opens @PARAM/param.pck (MAVProxy 1.8.75 does
+    not print STATUSTEXT that arrives during its first FTP fetch, so this is checked on the wire)."""
+    v = vehicles("arducopter")
+    v.drain()
+    ftp_send(v, 1, 0, OP_OPEN_RO, data=b"@PARAM/param.pck\x00")
+    texts = []
+    while (m := v.recv("STATUSTEXT", timeout=1.0)) is not None:
+        texts.append(m.text)
+    assert "Frame: QUAD/X" in texts and any(t.startswith("ArduCopter V") for t in texts), texts
+
+
 def test_mavftp_is_refused_at_once_by_the_px4_like(vehicles):
     v = vehicles("px4")
     for seq, (opcode, data) in enumerate([(OP_OPEN_RO, b"@PARAM/param.pck?withdefaults=1"), (OP_LIST, b"/"),
@@ -475,7 +487,6 @@ def test_mavproxy_flies_a_whole_mission_on_the_arducopter_like(tmp_path):
         # the parameters come over MAVFTP at once (no 10 s FTP time-out), and no false alarm on connect
         assert mp.expect("parameters (ftp)", 5) < 5
         assert "fence breach" not in mp.out and "FTP: request timed out" not in mp.out
-        assert "AP: Frame: QUAD/X" in mp.out                    # the banner ArduPilot sends on opening param.pck
         mp.command("wp load mission.waypoints")
         mp.expect("Sent all 4 waypoints", 10)
         mp.expect("TYPE_MISSION: ACCEPTED", 10)

@@ -124,7 +124,7 @@ def _fly_in_thread(spec, mission, tmp_path, opts):
     return t, out
 
 
-def _wait_flying(log_dir: str, timeout=30.0) -> int:
+def _wait_flying(log_dir: str, timeout=120.0) -> int:
     """PID of the SITL of a run once it has started flying (its tlog is growing)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
