@@ -20,7 +20,7 @@ class Budgets:
 
     sim_time_s: float | None = None
     wall_time_s: float = 300.0
-    setup_s: float = 60.0            # connect, ready, upload, arm (wall seconds)
+    setup_s: float = 60.0            # connect, ready, upload, arm: late when over on the wall AND the vehicle clock
     stall_s: float = 10.0            # no simulation-time progress for this many wall seconds -> stuck
     tilt_max_deg: float = 70.0
     impact_speed_mps: float = 4.0
@@ -50,6 +50,7 @@ class Watchdog:
         self.t0_wall = wall()
         self.flight_wall: float | None = None
         self.flight_sim: float | None = None
+        self._setup_sim0: float | None = None    # the vehicle clock when it was first heard
         self._next_alive = 0.0
 
     def __call__(self, gcs: GroundStation) -> None:
@@ -69,8 +70,16 @@ class Watchdog:
         if v.last_rx_wall and now - v.last_rx_wall > self.b.stall_s:
             raise FlightError(Status.STUCK, f"no telemetry for {now - v.last_rx_wall:.1f} s")
         if not gcs.flight_started:
-            if now - self.t0_wall > self.b.setup_s:
-                raise FlightError(Status.TIMEOUT, f"set-up took over {self.b.setup_s:g} s")
+            # set-up is late only when it is late on both clocks: an autopilot whose clock runs
+            # slower than real time on a loaded machine (a real ArduCopter settling through the
+            # gate) is not stuck while its own clock is still short of the budget; a frozen or
+            # silent one is the stall check's, a hung one the wall-time budget's
+            if self._setup_sim0 is None and v.last_rx_wall:
+                self._setup_sim0 = v.sim_s
+            vehicle_s = v.sim_s - self._setup_sim0 if self._setup_sim0 is not None else 0.0
+            if now - self.t0_wall > self.b.setup_s and vehicle_s > self.b.setup_s:
+                raise FlightError(Status.TIMEOUT, f"set-up took over {self.b.setup_s:g} s "
+                                  f"({vehicle_s:.0f} s on the vehicle's clock)")
             return
         if self.flight_wall is None:
             self.flight_wall, self.flight_sim = now, v.sim_s
