@@ -31,7 +31,7 @@ def test_setup_on_a_slow_vehicle_clock_is_not_late():
         dog(_gcs(2.0 * k, wall.t))
     wall.t = 300.0
     with pytest.raises(FlightError) as late:  # now over on both clocks
-        dog(_gcs(62.0, wall.t))
+        dog(_gcs(63.0, wall.t))
     assert late.value.status is Status.TIMEOUT and "vehicle's clock" in late.value.reason
 
 
