@@ -51,6 +51,7 @@ class BridgeOptions:
     port: int | None = None              # None: the link's port for the instance
     seed: int = 0                        # sensor noise of px4-hil's HIL_SENSOR / HIL_GPS
     no_time_sync: bool = False           # ardupilot-json: send no_time_sync 1 (see the link's docs)
+    json_numbers: str = "exact"          # ardupilot-json: "exact" (17 digits) or "float32" (what ArduPilot reads)
     silent_report_s: float = 5.0
     silent_exit_s: float = 0.0           # 0: never end because the autopilot is silent
     prestart_speedup: float = 1.0        # px4-hil: pace of the free-running start-up phase (x real time)
@@ -198,6 +199,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-time-sync", action="store_true",
                    help="ardupilot-json: send no_time_sync 1 (SITL stops pacing to the wall clock, and also "
                         "defaults AHRS_EKF_TYPE to 10, the simulator's own attitude; see docs/real-autopilots.md)")
+    p.add_argument("--json-numbers", choices=["exact", "float32"], default="exact",
+                   help="ardupilot-json: how the reply writes its numbers: exact (17 significant digits, every "
+                        "double reads back exactly; for the built-ins) or float32 (9 digits where ArduPilot SITL "
+                        "parses a float, 17 where it parses a double: the values it reads are the same, the text "
+                        "is cheaper to write; see aircraft/links/ardupilot_json.py)")
     p.add_argument("--silent-report", type=float, default=5.0, metavar="S",
                    help="say on stderr when the autopilot has been silent this long (0: never)")
     p.add_argument("--silent-exit", type=float, default=0.0, metavar="S",
@@ -228,7 +234,7 @@ def options_from_args(a: argparse.Namespace) -> BridgeOptions:
         if a.pipeline:
             raise ValueError("--gate and --pipeline do not go together (a pipelined step runs ahead)")
     return BridgeOptions(gate=gate, stale=tuple(a.stale), link=a.link, instance=a.instance, home=home, wind=wind, rate_hz=a.rate,
-                         port=a.port, seed=a.seed, no_time_sync=a.no_time_sync,
+                         port=a.port, seed=a.seed, no_time_sync=a.no_time_sync, json_numbers=a.json_numbers,
                          silent_report_s=a.silent_report, silent_exit_s=a.silent_exit,
                          prestart_speedup=a.prestart_speedup, pipeline=a.pipeline)
 

@@ -233,12 +233,19 @@ class Sensors:
     # ------------------------------------------------------------------ barometer
     def baro(self, state) -> BaroSample:
         """ISA static pressure (hPa) and temperature (C) at the true altitude, noisy pressure."""
+        return BaroSample(*self.baro_raw(state))
+
+    def baro_raw(self, state) -> tuple[float, float, float]:
+        """(pressure_hpa, temperature_c, alt_m) of :meth:`baro` as a bare tuple: the same draw and values."""
         nz = self._baro
-        i = nz.take()
+        i = nz._i
+        if i + 1 > nz._len:
+            i = nz.take()
+        else:
+            nz._i = i + 1
         h = state.alt_m
         p = _P0_HPA * (1.0 - _LAPSE * h / _T0_K) ** _EXP + self.baro_noise_hpa * nz._buf[i]
-        return BaroSample(p, _T0_K - _LAPSE * h - 273.15,
-                          _T0_OVER_LAPSE * (1.0 - (p / _P0_HPA) ** _INV_EXP))
+        return p, _T0_K - _LAPSE * h - 273.15, _T0_OVER_LAPSE * (1.0 - (p / _P0_HPA) ** _INV_EXP)
 
     def baro_alt_m(self, state) -> float:
         """`alt_m` of :meth:`baro` alone: the same draw and value, without the temperature and sample object."""
@@ -262,6 +269,10 @@ class Sensors:
 
     def mag(self, state) -> MagSample:
         """The earth field rotated into body FRD (gauss), with white noise."""
+        return MagSample(self.mag_raw(state))
+
+    def mag_raw(self, state) -> tuple[float, float, float]:
+        """`field_body_gauss` of :meth:`mag` as a bare tuple: the same draws and values."""
         fn, fe, fd = self._mag_field if self._mag_field is not None else self.field_ned(state.lat_deg)
         w, x, y, z = state.quat
         # v_body = R^T v_ned, R = rotation body -> NED of the unit quaternion [w, x, y, z]
@@ -272,4 +283,4 @@ class Sensors:
         i = nz.take()
         b = nz._buf
         s = self.mag_noise
-        return MagSample((bx + s * b[i], by + s * b[i + 1], bz + s * b[i + 2]))
+        return bx + s * b[i], by + s * b[i + 1], bz + s * b[i + 2]

@@ -513,14 +513,21 @@ def builtin_command(spec: ControllerSpec, instance: int, gcs_port: int, seed: in
 
 
 def bridge_command(link: str, instance: int, home: Home, wind: Wind | None, rate_hz: float | None = None,
-                   seed: int = 0, pipeline: bool = False, gate: tuple[str, int] | None = None) -> list[str]:
-    """The command line of `cpsdiff physics` serving one link for one instance (held by `gate` if given)."""
+                   seed: int = 0, pipeline: bool = False, gate: tuple[str, int] | None = None,
+                   json_numbers: str = "exact") -> list[str]:
+    """The command line of `cpsdiff physics` serving one link for one instance (held by `gate` if given).
+
+    `json_numbers` (ardupilot-json): "float32" for a real ArduCopter, whose parser keeps floats (the
+    values it reads are the same, the reply is cheaper to write); "exact" for the built-ins' client.
+    """
     cmd = [sys.executable, "-m", "aircraft.bridge", "--link", link, "--instance", str(instance),
            "--home", _home_arg(home), "--seed", str(seed)]
     if rate_hz:
         cmd += ["--rate", repr(float(rate_hz))]
     if pipeline:
         cmd.append("--pipeline")
+    if json_numbers != "exact":
+        cmd += ["--json-numbers", json_numbers]
     if gate is not None:
         cmd += ["--gate", f"{gate[0]}:{gate[1]}"]
     return cmd + _wind_args(wind)
@@ -717,8 +724,8 @@ def launch(spec: ControllerSpec, instance: int, gcs_port: int, seed: int, home: 
                                  f"got {instance} (use an InstancePool below 256)")
             workdir = _fresh_dir(os.path.join(log_dir, "arducopter"))
             started(_start(bridge_command("ardupilot-json", instance, home, wind, rate_hz=arducopter_rate(spec),
-                                          seed=seed, pipeline=piped, gate=gate), log_dir, "physics",
-                           death_signal="TERM"), "physics bridge", False)
+                                          seed=seed, pipeline=piped, gate=gate, json_numbers="float32"),
+                           log_dir, "physics", death_signal="TERM"), "physics bridge", False)
             started(_start(arducopter_command(spec, instance, gcs_port, home, workdir, speedup, native_logs),
                            log_dir, "arducopter", cwd=workdir), "arducopter SITL", True)
         else:

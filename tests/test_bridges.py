@@ -151,6 +151,211 @@ def test_servo_packet_formats():
     assert decode_servo(b"\x00" * 40) is None and decode_servo(b"junk") is None
 
 
+# ---------------------------------------------------------------------- fast encoders = the reference bytes
+def _flight_states(rate_hz: float, steps: int, seed: int = 1):
+    """VehicleStates of a JSBSim flight: rest, a climb, random motor commands (every field moves)."""
+    import random
+
+    from aircraft.geo import Home
+    from aircraft.vehicle import Vehicle
+    from aircraft.wind import Gust, Wind
+
+    v = Vehicle(Home(40.4222, -86.9322, 180.0), rate_hz=rate_hz,
+                wind=Wind(250.0, 3.0, Gust(300.0, 4.0, 1.0, 0.2)))
+    rnd = random.Random(seed)
+    out = [v.state]
+    for i in range(steps):
+        m = (0.0,) * 4 if i < steps // 10 else tuple(rnd.uniform(0.45, 0.75) for _ in range(4))
+        out.append(v.step(m))
+    return v, out
+
+
+def test_motor_conversions_give_the_values_of_the_table_formula():
+    """motors_from_pwm / motors_from_controls written out: the values of min(1, max(0, x)), sign of zero too."""
+    import math
+    import random
+
+    def unit(x):
+        return min(1.0, max(0.0, x))
+
+    rnd = random.Random(3)
+    for _ in range(5000):
+        pwm = [rnd.choice([0, 1, 999, 1000, 1001, 1500, 2000, 2001, 65535, rnd.randint(0, 3000)])
+               for _ in range(rnd.choice([4, 16, 32]))]
+        want = tuple(0.0 if pwm[c] <= 0 else unit((pwm[c] - 1000) / 1000.0) for c in links.ARDUPILOT_CHANNEL_OF_MOTOR)
+        got = links.motors_from_pwm(pwm)
+        assert [(x, math.copysign(1, x)) for x in got] == [(x, math.copysign(1, x)) for x in want], pwm
+        ctl = [rnd.choice([math.nan, -0.0, 0.0, 1.0, -1.0, 2.0, 1e-45, rnd.uniform(-0.2, 1.2)]) for _ in range(16)]
+        want = tuple(unit(ctl[c]) for c in links.PX4_CHANNEL_OF_MOTOR)
+        got = links.motors_from_controls(ctl)
+        assert [(x, math.copysign(1, x)) for x in got] == [(x, math.copysign(1, x)) for x in want], ctl
+
+
+def test_frame_packer_gives_pymavlink_bytes():
+    import random
+
+    from aircraft.links.mavlink_frames import FramePacker
+
+    rnd = random.Random(4)
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=51)
+
+    def value(fmt: str):
+        if fmt in "fd":
+            return rnd.choice([0.0, -0.0, rnd.uniform(-1e4, 1e4), rnd.uniform(-1, 1)])
+        bits = {"B": 8, "b": 8, "H": 16, "h": 16, "I": 32, "i": 32, "Q": 64, "q": 64}[fmt]
+        lo, hi = (-(1 << (bits - 1)), (1 << (bits - 1)) - 1) if fmt.islower() else (0, (1 << bits) - 1)
+        return rnd.choice([0, lo, hi, rnd.randint(lo, hi)])
+
+    for cls in (mavlink.MAVLink_hil_sensor_message, mavlink.MAVLink_hil_gps_message,
+                mavlink.MAVLink_hil_state_quaternion_message, mavlink.MAVLink_battery_status_message,
+                mavlink.MAVLink_extended_sys_state_message, mavlink.MAVLink_hil_actuator_controls_message,
+                mavlink.MAVLink_command_long_message):
+        packer = FramePacker(cls, 1, 51)
+        fmts = [c for c in cls.unpacker.format.lstrip("<") if not c.isdigit()]
+        counts = [int(n) if n else 1 for n in __import__("re").findall(r"(\d*)[a-zA-Z]", cls.unpacker.format)]
+        for trial in range(300):
+            wire = [[value(f) for _ in range(n)] if (n > 1) else value(f) for f, n in zip(fmts, counts)]
+            if trial % 3 == 0:                           # trailing zeros are cut from the payload
+                wire = [[0] * len(w) if isinstance(w, list) else 0 for w in wire]
+                wire[0] = value(fmts[0]) if trial % 2 else wire[0]
+            by_name = dict(zip(packer.wire, wire))
+            ref = cls(*[by_name[n] for n in cls.fieldnames]).pack(mav)
+            flat = [x for w in wire for x in (w if isinstance(w, list) else [w])]
+            assert packer.pack(*flat) == ref, (cls.msgname, wire)
+
+
+def test_hil_batches_are_the_pymavlink_reference_bytes():
+    """Every batch of a flight (GPS fixes, HIL_STATE_QUATERNION at 200 Hz, the built-ins' extensions)."""
+    from aircraft.links.reference import pymavlink_batch
+
+    fast = HilServer(BridgeOptions(link="px4-hil", port=0, rate_hz=250.0, seed=3))
+    ref = HilServer(BridgeOptions(link="px4-hil", port=0, rate_hz=250.0, seed=3))
+    try:
+        for srv in (fast, ref):
+            srv.intervals.set(115, 5000)
+            srv.intervals.set(147, 4000)
+            srv.intervals.set(245, 20000)
+        _, states = _flight_states(250.0, 1500)
+        for i, s in enumerate(states):
+            assert fast.batch(s) == pymavlink_batch(ref, s), i
+        assert fast.batches == ref.batches == len(states) and fast.last_batch_us == ref.last_batch_us
+    finally:
+        fast.close()
+        ref.close()
+
+
+def test_mav_stream_decodes_what_pymavlink_decodes():
+    """Random frames (ours, others, garbage, corrupted, MAVLink 1) cut at random points."""
+    import random
+
+    from aircraft.links.px4_hil import MavStream
+
+    rnd = random.Random(6)
+    tx = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    classes = (mavlink.MAVLink_hil_actuator_controls_message, mavlink.MAVLink_command_long_message)
+    stream, want = b"", []
+    for _ in range(400):
+        k = rnd.randrange(5)
+        if k == 0:
+            m = mavlink.MAVLink_hil_actuator_controls_message(rnd.randrange(1 << 40), [rnd.uniform(-1, 1)] * 16,
+                                                              rnd.choice([1, 129]), 1)
+            stream += m.pack(tx, force_mavlink1=rnd.random() < 0.2)
+            want.append(("HIL_ACTUATOR_CONTROLS", m.time_usec, tuple(mavlink.struct.unpack("<16f", mavlink.struct.pack(
+                "<16f", *m.controls))), m.mode))
+        elif k == 1:
+            m = mavlink.MAVLink_command_long_message(1, 1, 511, 0, 115, rnd.randrange(1, 9999), 0, 0, 0, 0, 0)
+            stream += m.pack(tx)
+            want.append(("COMMAND_LONG", m.command, float(m.param2)))
+        elif k == 2:
+            stream += mavlink.MAVLink_heartbeat_message(1, 2, 3, 4, 5, 6).pack(tx)
+        elif k == 3:
+            stream += bytes(rnd.randrange(1, 250) for _ in range(rnd.randrange(12)))
+        else:
+            bad = bytearray(mavlink.MAVLink_hil_actuator_controls_message(5, [0.0] * 16, 1, 0).pack(tx))
+            bad[rnd.randrange(2, len(bad))] ^= 0x5A
+            stream += bytes(bad)
+    rx = MavStream(classes)
+    got, pos = [], 0
+    while pos < len(stream):
+        n = rnd.randrange(1, 120)
+        for name, m in rx.feed(stream[pos:pos + n]):
+            got.append((name, m.time_usec, m.controls, m.mode) if name == "HIL_ACTUATOR_CONTROLS"
+                       else (name, m.command, m.param2))
+        pos += n
+    assert got == want and rx.bad >= 1
+
+
+def _glibc():
+    import ctypes
+    import ctypes.util
+
+    libc = ctypes.CDLL(ctypes.util.find_library("c"))
+    libc.atof.restype = ctypes.c_double
+    libc.atof.argtypes = [ctypes.c_char_p]
+    return libc
+
+
+def _sitl_reads(libc, line: bytes) -> dict:
+    """What ArduPilot SITL's parse_sensors (SIM_JSON.cpp, the shared build) stores from a reply, as bits."""
+    import ctypes
+    import struct
+
+    text = line.strip(b"\n")
+    out = {}
+    for section, key, kind in (("", "timestamp", "double"), ("imu", "gyro", "3f"), ("imu", "accel_body", "3f"),
+                               ("", "position", "3d"), ("", "quaternion", "4f"), ("", "velocity", "3f"),
+                               ("", "velocity_wind", "3f"), ("battery", "voltage", "float"),
+                               ("battery", "current", "float")):
+        p = text.find(section.encode()) + len(section) + 1 if section else 1    # strstr(json, ""): the start
+        p = text.find(key.encode(), p) + len(key) + 2
+        arg = text[p:]
+        if kind == "double":
+            out[key] = struct.pack("<d", libc.atof(arg))
+        elif kind == "float":
+            out[key] = struct.pack("<f", ctypes.c_float(libc.atof(arg)).value)     # (float) of a double
+        else:
+            n, t = int(kind[0]), ctypes.c_float if kind[1] == "f" else ctypes.c_double
+            vals = [t() for _ in range(n)]
+            fmt = ("[" + ", ".join(["%f" if t is ctypes.c_float else "%lf"] * n) + "]").encode()
+            assert libc.sscanf(arg, fmt, *[ctypes.byref(x) for x in vals]) == n, (key, arg[:80])
+            out[key] = struct.pack("<%d%s" % (n, "f" if t is ctypes.c_float else "d"), *[x.value for x in vals])
+    return out
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's parser is the one ArduPilot SITL uses")
+def test_json_float32_numbers_are_read_by_sitl_as_the_exact_ones():
+    """float32 replies: glibc's sscanf/atof (what SIM_JSON.cpp calls) store the same bits as from the exact text."""
+    import math
+    import struct
+
+    from aircraft.links.ardupilot_json import ReplyEncoder
+    from aircraft.vehicle import VehicleState
+
+    libc = _glibc()
+    exact, short = ReplyEncoder("exact"), ReplyEncoder("float32")
+    v, states = _flight_states(800.0, 2000)
+    cases = [(s, v.battery_voltage_v, 0.37 * i) for i, s in enumerate(states)]
+    # edge values: float32 rounding ties and their neighbours, subnormals, beyond float32, signed zero, nan
+    tie = 1.0 + 2.0 ** -24
+    edges = [tie, -tie, math.nextafter(tie, 2.0), math.nextafter(tie, 0.0), 1.5 * 2.0 ** -149, 2.0 ** -150,
+             1e-40, 1e-50, 5e-324, 3.4028234663852886e38, 3.4028235677973366e38, -0.0, 0.0, math.nan,
+             math.inf, 0.1, 1.0 / 3.0, 12.6, 9.80665, struct.unpack("<d", struct.pack("<Q", 0x3FF0000010000000))[0]]
+    s0 = states[-1]
+    for k, x in enumerate(edges):
+        fields = dict(gyro=(x, s0.gyro[1], -x), accel_body=(s0.accel_body[0], x, s0.accel_body[2]),
+                      quat=(s0.quat[0], x, s0.quat[2], s0.quat[3]), vel_ned=(x, x, s0.vel_ned[2]),
+                      wind_ned=(0.0, x, 0.0))
+        st = VehicleState(**{f: getattr(s0, f) for f in VehicleState.__slots__ if f not in fields}, **fields)
+        cases.append((st, x if k % 2 else 12.6, x))
+    shorter = 0
+    for st, volts, amps in cases:
+        a, b = exact.encode(st, volts, amps), short.encode(st, volts, amps)
+        assert a == encode_state(st, volts, amps)
+        assert _sitl_reads(libc, b) == _sitl_reads(libc, a), (a, b)
+        shorter += len(b) < len(a)
+    assert shorter > 0.95 * len(cases) and 0 < short.exact_fallbacks < len(edges) + 10
+
+
 # ---------------------------------------------------------------------- fake autopilots vs the bridge process
 def _start_bridge(link: str, instance: int, *extra: str) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "aircraft.bridge", "--link", link, "--instance", str(instance),

@@ -50,13 +50,24 @@ def _unit(x: float) -> float:
     return min(1.0, max(0.0, x))
 
 
+_SPAN = float(PWM_MAX - PWM_MIN)
+
+
 def motors_from_pwm(pwm: Sequence[int]) -> tuple[float, float, float, float]:
-    """Canonical motor commands 0..1 from an ArduPilot servo packet's pwm[] (µs; 0 = unused = off)."""
-    span = float(PWM_MAX - PWM_MIN)
+    """Canonical motor commands 0..1 from an ArduPilot servo packet's pwm[] (µs; 0 = unused = off).
+
+    Called once per physics frame: the clipping is written out (the values of _unit, whose
+    min/max calls cost more than the rest of the conversion).
+    """
+    n = len(pwm)
     out = []
     for ch in ARDUPILOT_CHANNEL_OF_MOTOR:
-        p = pwm[ch] if ch < len(pwm) else 0
-        out.append(0.0 if p <= 0 else _unit((p - PWM_MIN) / span))
+        p = pwm[ch] if ch < n else 0
+        if p <= 0:
+            out.append(0.0)
+            continue
+        x = (p - PWM_MIN) / _SPAN
+        out.append((x if x < 1.0 else 1.0) if x > 0.0 else 0.0)
     return out[0], out[1], out[2], out[3]
 
 
@@ -73,8 +84,11 @@ def motors_from_controls(controls: Sequence[float], armed: bool = True) -> tuple
     """Canonical motor commands 0..1 from HIL_ACTUATOR_CONTROLS.controls (all off while disarmed)."""
     if not armed:
         return 0.0, 0.0, 0.0, 0.0
-    c = PX4_CHANNEL_OF_MOTOR
-    return _unit(controls[c[0]]), _unit(controls[c[1]]), _unit(controls[c[2]]), _unit(controls[c[3]])
+    c0, c1, c2, c3 = PX4_CHANNEL_OF_MOTOR
+    x0, x1, x2, x3 = controls[c0], controls[c1], controls[c2], controls[c3]
+    # _unit written out (NaN > 0 is false: off)
+    return ((x0 if x0 < 1.0 else 1.0) if x0 > 0.0 else 0.0, (x1 if x1 < 1.0 else 1.0) if x1 > 0.0 else 0.0,
+            (x2 if x2 < 1.0 else 1.0) if x2 > 0.0 else 0.0, (x3 if x3 < 1.0 else 1.0) if x3 > 0.0 else 0.0)
 
 
 def controls_from_motors(motors: Sequence[float], channels: int = 16) -> list[float]:

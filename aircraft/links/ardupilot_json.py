@@ -40,8 +40,8 @@ from typing import Sequence
 
 from aircraft.links import motors_from_pwm
 
-__all__ = ["SERVO16", "SERVO32", "MAGIC16", "MAGIC32", "BASE_PORT", "port_for", "encode_servo", "decode_servo",
-           "encode_state", "parse_reply", "JsonServer"]
+__all__ = ["SERVO16", "SERVO32", "MAGIC16", "MAGIC32", "BASE_PORT", "NUMBERS", "port_for", "encode_servo",
+           "decode_servo", "encode_state", "ReplyEncoder", "parse_reply", "JsonServer"]
 
 SERVO16 = struct.Struct("<HHI16H")
 SERVO32 = struct.Struct("<HHI32H")
@@ -99,6 +99,76 @@ def encode_state(state, battery_v: float, battery_a: float, no_time_sync: bool =
     return text.encode()
 
 
+NUMBERS = ("exact", "float32")
+_F18 = struct.Struct("<18f")
+_UP, _DOWN = 1.0 + 2.0 ** -40, 1.0 - 2.0 ** -40
+# float32 numbers: timestamp and position (read as double) keep 17 digits, the rest 9 (see ReplyEncoder)
+_STATE32 = ('\n{"timestamp":%.17g,"imu":{"gyro":[%.9g,%.9g,%.9g],"accel_body":[%.9g,%.9g,%.9g]},'
+            '"position":[%.17g,%.17g,%.17g],"quaternion":[%.9g,%.9g,%.9g,%.9g],"velocity":[%.9g,%.9g,%.9g],'
+            '"velocity_wind":[%.9g,%.9g,%.9g],"battery":{"voltage":%.9g,"current":%.9g},"on_ground":%d%s}\n')
+
+
+class ReplyEncoder:
+    """The reply line for each step, its numbers written for the reader at the other end.
+
+    ``exact`` (default): :func:`encode_state`'s bytes, every number with 17 significant digits, so
+    that a reader parsing doubles (the built-ins' client, tests) gets the bridge's doubles back.
+
+    ``float32``: what ArduPilot SITL itself reads, with fewer digits where it keeps fewer bits.
+    SITL's parser (parse_sensors in libraries/SITL/SIM_JSON.cpp) reads ``timestamp`` with atof into
+    a double and ``position`` with sscanf ``%lf`` into a Vector3d: those keep 17 digits, the same
+    text as ``exact``. It reads ``imu.gyro``, ``imu.accel_body`` and ``velocity`` with sscanf ``%f``
+    into Vector3f and ``quaternion`` with ``%f`` into floats (the shared build reads these six: its
+    "JSON received:" list); later masters also read ``velocity_wind`` with ``%f`` and
+    ``battery.voltage`` / ``battery.current`` with atof into a double stored as a float. glibc's
+    strtof / strtod round correctly, so, for a value x that ``exact`` writes as the 17-digit s17(x):
+
+    * if x(1 - 2^-40) and x(1 + 2^-40) round to the same float32 F, every decimal between them
+      reads as F (rounding is monotonic), and s17(x) lies between them (|s17(x) - x| <= 2^-53 |x|);
+      so ``%f`` read F from the old text, and the cast of atof's double gave F as well (x is between);
+    * ``%.9g`` of F is within 5e-9 |F| of F (nine significant digits), well inside F's rounding
+      interval (half a float32 step is at least 2^-25 |F|, 3e-8 |F|; atof's double adds 2^-53 |F|):
+      ``%f`` reads it as F, and atof's double casts to F.
+
+    A message with a value for which the two bounds differ (x on or within 2^-40 of a float32
+    rounding tie, about one value in 65000), that does not fit a float32, or that is not finite,
+    is written ``exact``: the very text ArduPilot read before. tests/test_bridges.py checks both
+    against glibc's own sscanf / strtod.
+    """
+
+    def __init__(self, numbers: str = "exact", no_time_sync: bool = False) -> None:
+        if numbers not in NUMBERS:
+            raise ValueError(f"numbers={numbers!r}: expected one of {', '.join(NUMBERS)}")
+        self.numbers = numbers
+        self.no_time_sync = no_time_sync
+        self._suffix = _NO_TIME_SYNC if no_time_sync else ""
+        self.exact_fallbacks = 0           # float32 messages written exact (a value at a float32 tie)
+        self.encode = self._float32 if numbers == "float32" else self._exact
+
+    def _exact(self, state, battery_v: float, battery_a: float) -> bytes:
+        return encode_state(state, battery_v, battery_a, self.no_time_sync)
+
+    def _float32(self, state, battery_v: float, battery_a: float) -> bytes:
+        g, a, q, v, w = state.gyro, state.accel_body, state.quat, state.vel_ned, state.wind_ned
+        f = (g[0], g[1], g[2], a[0], a[1], a[2], q[0], q[1], q[2], q[3], v[0], v[1], v[2], w[0], w[1], w[2],
+             battery_v, battery_a)
+        try:
+            hi = _F18.pack(*[x * _UP for x in f])
+            lo = _F18.pack(*[x * _DOWN for x in f])
+        except OverflowError:             # beyond float32: the text it read before
+            hi, lo = b"", b"-"
+        if hi == lo:
+            p = state.pos_ned
+            r = _F18.unpack(hi)
+            text = _STATE32 % (state.time_s, r[0], r[1], r[2], r[3], r[4], r[5], p[0], p[1], p[2], r[6], r[7], r[8],
+                               r[9], r[10], r[11], r[12], r[13], r[14], r[15], r[16], r[17],
+                               1 if state.on_ground else 0, self._suffix)
+            if "nan" not in text and "inf" not in text:
+                return text.encode()
+        self.exact_fallbacks += 1
+        return encode_state(state, battery_v, battery_a, self.no_time_sync)
+
+
 def parse_reply(data: bytes) -> dict | None:
     """The last complete JSON object in a reply datagram (SITL takes the last line too), or None."""
     for line in reversed(data.split(b"\n")):
@@ -121,6 +191,7 @@ class JsonServer:
         self.follow_rate = opts.rate_hz is None
         self.core = core or PhysicsCore(opts.home, opts.wind, rate_hz=opts.rate_hz or 400.0)
         self.no_time_sync = opts.no_time_sync
+        self.encoder = ReplyEncoder(getattr(opts, "json_numbers", "exact"), opts.no_time_sync)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self.sock.bind((opts.host, opts.port if opts.port is not None else port_for(opts.instance)))
@@ -142,11 +213,12 @@ class JsonServer:
 
     def describe(self) -> str:
         rate = "rate=frame_rate" if self.follow_rate else f"rate={self.core.rate_hz:g}Hz"
-        return rate + (" pipeline" if self.pipeline else " lockstep")
+        return (rate + (" pipeline" if self.pipeline else " lockstep")
+                + (f" numbers={self.encoder.numbers}" if self.encoder.numbers != "exact" else ""))
 
     def _reply(self, state) -> bytes:
-        c = self.core
-        return encode_state(state, c.battery_voltage_v, c.battery_current_a, self.no_time_sync)
+        v = self.core.vehicle
+        return self.encoder.encode(state, v.battery_voltage_v, v.battery_current_a)
 
     def handle(self, data: bytes, addr) -> bytes | None:
         """The reply to one datagram (None for a datagram that is not a servo packet)."""
@@ -186,9 +258,8 @@ class JsonServer:
             t = core.vehicle.time_s
             if not gate.hold(t, t + core.dt, self._stopper):
                 return None
-        state = core.step(motors_from_pwm(pwm))
-        self.last_reply = self._reply(state)
-        return self.last_reply
+        self.last_reply = reply = self._reply(core.step(motors_from_pwm(pwm)))
+        return reply
 
     def after_send(self) -> None:
         """Pipelined mode: step the physics with the PWM just received while the autopilot computes."""

@@ -32,6 +32,10 @@ sensor models of aircraft/sensors.py (seeded noise); HIL_STATE_QUATERNION the tr
 xacc/yacc/zacc the body-frame specific force in mG.
 
 A new connection (PX4 restarted) restarts the physics at rest at home.
+
+Per step this is the bridge's hot path: frames are packed by :mod:`aircraft.links.mavlink_frames`
+(pymavlink's bytes, checked against :mod:`aircraft.links.reference`), answers decoded by
+:class:`MavStream`, and in lockstep one blocking read per step waits for the answer (no select).
 """
 from __future__ import annotations
 
@@ -45,6 +49,7 @@ from collections import namedtuple
 from pymavlink.dialects.v20 import common as mavlink
 
 from aircraft.links import motors_from_controls
+from aircraft.links.mavlink_frames import FramePacker
 
 __all__ = ["BASE_PORT", "port_for", "HilServer", "FIELDS_ALL", "CLOCK_START_US", "GPS_EPOCH_US",
            "MSG_HIL_STATE_QUATERNION", "MSG_BATTERY_STATUS", "MSG_EXTENDED_SYS_STATE", "hil_batch_time"]
@@ -59,6 +64,7 @@ MSG_BATTERY_STATUS = 147
 MSG_EXTENDED_SYS_STATE = 245
 SIM_SYSID, SIM_COMPID = 1, 51
 SEND_TIMEOUT_S = 5.0
+RECV_WAKE_S = 0.2                   # a lockstep read gives up after this long to check silence and stop
 STALE_FALLBACK_S = 1.0              # only answers older than the last batch for this long: stop matching times
 _MG = 1000.0 / 9.80665
 
@@ -86,34 +92,31 @@ class MavStream:
         from pymavlink.dialects.v20.common import mcrf4xx
         self._crc = mcrf4xx
 
-    def _check(self, frame, n: int, extra: bytes) -> bool:
-        crc_fn = self._crc
-        want = frame[n] | (frame[n + 1] << 8)
-        if crc_fn is not None:
-            return crc_fn(bytes(frame[1:n]) + extra, 0xFFFF) == want
-        x = mavlink.x25crc(bytes(frame[1:n]) + extra)
-        return x.crc == want
-
     def feed(self, data: bytes) -> list:
+        """The messages of our types completed by `data`, in order (a partial frame waits for the rest)."""
         buf = self._buf
         buf += data
         out = []
         types = self._types
-        while True:
-            i2, i1 = buf.find(0xFD), buf.find(0xFE)
-            i = min(x for x in (i2, i1) if x >= 0) if (i2 >= 0 or i1 >= 0) else -1
-            if i < 0:
-                buf.clear()
-                break
-            if i:
+        crc_fn = self._crc
+        while buf:
+            b0 = buf[0]
+            if b0 != 0xFD and b0 != 0xFE:
+                i2, i1 = buf.find(0xFD), buf.find(0xFE)
+                i = (min(i2, i1) if i1 >= 0 else i2) if i2 >= 0 else i1
+                if i < 0:
+                    buf.clear()
+                    break
                 del buf[:i]
-            v2 = buf[0] == 0xFD
+                b0 = buf[0]
+            v2 = b0 == 0xFD
             head = 10 if v2 else 6
-            if len(buf) < head:
+            have = len(buf)
+            if have < head:
                 break
             plen = buf[1]
             total = head + plen + 2 + (13 if v2 and buf[2] & 1 else 0)
-            if len(buf) < total:
+            if have < total:
                 break
             msgid = (buf[7] | (buf[8] << 8) | (buf[9] << 16)) if v2 else buf[5]
             t = types.get(msgid)
@@ -122,15 +125,18 @@ class MavStream:
                 del buf[:total]
                 continue
             name, tup, unpacker, size, extra, plan = t
-            if not self._check(buf, head + plen, extra):
+            end = head + plen
+            want = buf[end] | (buf[end + 1] << 8)
+            body = bytes(buf[1:end]) + extra
+            if (crc_fn(body, 0xFFFF) if crc_fn is not None else mavlink.x25crc(body).crc) != want:
                 self.bad += 1
                 del buf[:1]
                 continue
-            payload = bytes(buf[head:head + plen])
+            if plen >= size:
+                vals = unpacker.unpack_from(buf, head)
+            else:
+                vals = unpacker.unpack(bytes(buf[head:end]) + bytes(size - plen))
             del buf[:total]
-            if plen < size:
-                payload += bytes(size - plen)
-            vals = unpacker.unpack(payload[:size])
             out.append((name, tup(*[vals[s] if n == 1 else vals[s:s + n] for s, n in plan])))
         return out
 
@@ -145,6 +151,11 @@ def hil_batch_time(physics_time_s: float) -> int:
     return CLOCK_START_US + int(round(physics_time_s * 1e6))
 
 
+def _timeval(seconds: float) -> bytes:
+    """struct timeval for SO_RCVTIMEO / SO_SNDTIMEO."""
+    return struct.pack("ll", int(seconds), int(round((seconds % 1.0) * 1e6)))
+
+
 def _i16(x: float) -> int:
     return max(-32767, min(32767, int(round(x))))
 
@@ -156,6 +167,7 @@ class _Intervals:
         self.interval: dict[int, int | None] = {MSG_HIL_STATE_QUATERNION: 0,
                                                 MSG_BATTERY_STATUS: None, MSG_EXTENDED_SYS_STATE: None}
         self.next_us: dict[int, int] = {}
+        self.watched = False          # BATTERY_STATUS or EXTENDED_SYS_STATE asked for (a built-in's extension)
 
     def set(self, msg_id: int, interval_us: float) -> bool:
         if msg_id not in self.interval:
@@ -167,6 +179,8 @@ class _Intervals:
         else:
             self.interval[msg_id] = int(interval_us)
         self.next_us.pop(msg_id, None)
+        self.watched = (self.interval[MSG_BATTERY_STATUS] is not None
+                        or self.interval[MSG_EXTENDED_SYS_STATE] is not None)
         return True
 
     def due(self, msg_id: int, t_us: int) -> bool:
@@ -202,6 +216,12 @@ class HilServer:
         self.listener.listen(1)
         self.address = self.listener.getsockname()
         self.mav = mavlink.MAVLink(None, srcSystem=SIM_SYSID, srcComponent=SIM_COMPID)
+        self._gps = FramePacker(mavlink.MAVLink_hil_gps_message, SIM_SYSID, SIM_COMPID)
+        self._hsq = FramePacker(mavlink.MAVLink_hil_state_quaternion_message, SIM_SYSID, SIM_COMPID)
+        self._battery = FramePacker(mavlink.MAVLink_battery_status_message, SIM_SYSID, SIM_COMPID)
+        self._ext = FramePacker(mavlink.MAVLink_extended_sys_state_message, SIM_SYSID, SIM_COMPID)
+        self._sensor = FramePacker(mavlink.MAVLink_hil_sensor_message, SIM_SYSID, SIM_COMPID)
+        self.intervals = _Intervals()
         self.connections = 0
         self.batches = 0
         self.answers = 0
@@ -220,50 +240,49 @@ class HilServer:
 
     # ------------------------------------------------------------------ encoding
     def batch(self, state) -> bytes:
-        """The messages of one step, HIL_SENSOR last."""
-        mav = self.mav
-        core = self.core
-        t_us = hil_batch_time(state.time_s)
-        out = []
+        """The messages of one step, HIL_SENSOR last (the bytes of aircraft.links.reference.pymavlink_batch)."""
+        t = state.time_s
+        t_us = CLOCK_START_US + int(round(t * 1e6))
         iv = self.intervals
         sens = self.sensors
-        fix = sens.gps(state)
+        out = b""
+        fix = sens.gps(state) if t + 1e-9 >= sens.gps_due_s else None
         if fix is not None:
             vn, ve, vd = fix.vel_ned
             ground = math.hypot(vn, ve)
             cog = int(round(math.degrees(math.atan2(ve, vn)) * 100.0)) % 36000 if ground > 0.2 else 65535
-            out.append(mavlink.MAVLink_hil_gps_message(
-                GPS_EPOCH_US + int(round(state.time_s * 1e6)), fix.fix_type,
-                int(round(fix.lat_deg * 1e7)), int(round(fix.lon_deg * 1e7)), int(round(fix.alt_m * 1000.0)),
-                min(65534, int(round(fix.eph_m * 100.0))), min(65534, int(round(fix.epv_m * 100.0))),
-                min(65534, int(round(ground * 100.0))), _i16(vn * 100.0), _i16(ve * 100.0), _i16(vd * 100.0),
-                cog, fix.satellites, 0, 0).pack(mav))
+            out = self._gps.pack(
+                GPS_EPOCH_US + int(round(t * 1e6)), int(round(fix.lat_deg * 1e7)), int(round(fix.lon_deg * 1e7)),
+                int(round(fix.alt_m * 1000.0)), min(65534, int(round(fix.eph_m * 100.0))),
+                min(65534, int(round(fix.epv_m * 100.0))), min(65534, int(round(ground * 100.0))),
+                _i16(vn * 100.0), _i16(ve * 100.0), _i16(vd * 100.0), cog, fix.fix_type, fix.satellites, 0, 0)
         if iv.due(MSG_HIL_STATE_QUATERNION, t_us):
             v, w, a = state.vel_ned, state.wind_ned, state.accel_body
             air = math.sqrt((v[0] - w[0]) ** 2 + (v[1] - w[1]) ** 2 + (v[2] - w[2]) ** 2)
-            g = state.gyro
-            out.append(mavlink.MAVLink_hil_state_quaternion_message(
-                t_us, list(state.quat), g[0], g[1], g[2],
+            g, q = state.gyro, state.quat
+            speed = min(65535, int(round(air * 100.0)))
+            out += self._hsq.pack(
+                t_us, q[0], q[1], q[2], q[3], g[0], g[1], g[2],
                 int(round(state.lat_deg * 1e7)), int(round(state.lon_deg * 1e7)), int(round(state.alt_m * 1000.0)),
-                _i16(v[0] * 100.0), _i16(v[1] * 100.0), _i16(v[2] * 100.0),
-                min(65535, int(round(air * 100.0))), min(65535, int(round(air * 100.0))),
-                _i16(a[0] * _MG), _i16(a[1] * _MG), _i16(a[2] * _MG)).pack(mav))
-        if iv.due(MSG_BATTERY_STATUS, t_us):
-            mv = min(65534, int(round(core.battery_voltage_v * 1000.0)))
-            out.append(mavlink.MAVLink_battery_status_message(
-                0, 1, 2, 32767, [mv] + [65535] * 9, _i16(core.battery_current_a * 100.0), -1, -1, -1).pack(mav))
-        if iv.due(MSG_EXTENDED_SYS_STATE, t_us):
-            out.append(mavlink.MAVLink_extended_sys_state_message(0, 1 if state.on_ground else 2).pack(mav))
-        imu = sens.imu(state)
-        mag = sens.mag(state).field_body_gauss
-        baro = sens.baro(state)
-        acc, gyr = imu.accel_body, imu.gyro
-        out.append(mavlink.MAVLink_hil_sensor_message(
-            t_us, acc[0], acc[1], acc[2], gyr[0], gyr[1], gyr[2], mag[0], mag[1], mag[2],
-            baro.pressure_hpa, 0.0, baro.alt_m, baro.temperature_c, FIELDS_ALL, 0).pack(mav))
+                _i16(v[0] * 100.0), _i16(v[1] * 100.0), _i16(v[2] * 100.0), speed, speed,
+                _i16(a[0] * _MG), _i16(a[1] * _MG), _i16(a[2] * _MG))
+        if iv.watched:
+            core = self.core
+            if iv.due(MSG_BATTERY_STATUS, t_us):
+                mv = min(65534, int(round(core.battery_voltage_v * 1000.0)))
+                out += self._battery.pack(-1, -1, 32767, mv, 65535, 65535, 65535, 65535, 65535, 65535, 65535, 65535,
+                                          65535, _i16(core.battery_current_a * 100.0), 0, 1, 2, -1, 0, 0, 0, 0, 0,
+                                          0, 0, 0)
+            if iv.due(MSG_EXTENDED_SYS_STATE, t_us):
+                out += self._ext.pack(0, 1 if state.on_ground else 2)
+        (ax, ay, az), (gx, gy, gz) = sens.imu_raw(state)
+        mx, my, mz = sens.mag_raw(state)
+        pressure, temperature, alt = sens.baro_raw(state)
+        out += self._sensor.pack(t_us, ax, ay, az, gx, gy, gz, mx, my, mz, pressure, 0.0, alt, temperature,
+                                 FIELDS_ALL, 0)
         self.batches += 1
         self.last_batch_us = t_us
-        return b"".join(out)
+        return out
 
     # ------------------------------------------------------------------ a connection
     def _on_message(self, t: str, m) -> None:
@@ -273,12 +292,12 @@ class HilServer:
         elif t == "COMMAND_LONG" and m.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
             self.intervals.set(int(m.param1), m.param2)
 
-    def _read(self, conn: socket.socket, rx) -> bool:
-        """Read what is there; False when the peer closed the connection."""
+    def _read(self, conn: socket.socket, rx) -> bool | None:
+        """Read what is there (waiting up to RECV_WAKE_S); False when the peer closed, None if nothing came."""
         try:
             data = conn.recv(65536)
-        except (BlockingIOError, socket.timeout):
-            return True
+        except (BlockingIOError, InterruptedError, socket.timeout):
+            return None
         except OSError:
             return False
         if not data:
@@ -304,13 +323,17 @@ class HilServer:
         self._stale_since = None
         rx = MavStream((mavlink.MAVLink_hil_actuator_controls_message, mavlink.MAVLink_command_long_message))
         conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        conn.settimeout(SEND_TIMEOUT_S)   # reads only after select; a send blocked this long ends the session
+        # Blocking, with kernel timeouts: a send blocked for SEND_TIMEOUT_S ends the session; in lockstep
+        # one recv per step waits for the answer (up to RECV_WAKE_S, then the silence check), no select
+        conn.settimeout(None)
+        conn.setsockopt(socket.SOL_SOCKET, socket.SO_SNDTIMEO, _timeval(SEND_TIMEOUT_S))
+        conn.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO, _timeval(RECV_WAKE_S))
         self.conn = conn
         core.heard()
         pace = core.dt / max(1e-3, opts.prestart_speedup)
         # read PX4's opening HEARTBEAT / SET_MESSAGE_INTERVAL if it is already there
         r, _, _ = select.select((conn,), (), (), 0.02)
-        if r and not self._read(conn, rx):
+        if r and self._read(conn, rx) is False:
             return
         try:
             conn.sendall(self.batch(core.state))
@@ -319,12 +342,13 @@ class HilServer:
         next_free = time.monotonic() + pace
         while not stopper():
             if self.lockstep:
-                timeout = 0.2
+                r = self._read(conn, rx)         # waits for the answer (None: RECV_WAKE_S without one)
+                if r is False:
+                    return
             else:
-                timeout = max(0.0, next_free - time.monotonic())
-            r, _, _ = select.select((conn,), (), (), timeout)
-            if r and not self._read(conn, rx):
-                return
+                r, _, _ = select.select((conn,), (), (), max(0.0, next_free - time.monotonic()))
+                if r and self._read(conn, rx) is False:
+                    return
             now = time.monotonic()
             motors = None
             ans = self._answer
