@@ -34,7 +34,7 @@ REAL_EVALUATIONS = 4
 BUILTIN_EVALUATIONS = 20
 PROMOTE_TOP, PROMOTE_REPEATS = 2, 2
 WORKERS = 2
-INSTANCE_BASE = 200         # real ArduCopter takes instance numbers up to 255; 2 workers x 10 from here
+INSTANCE_BASE = 170         # real ArduCopter takes instance numbers up to 255; 2 workers x 10 from here
 SEED = 2
 
 
