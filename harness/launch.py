@@ -23,6 +23,10 @@ start; for ``builtin`` they must be parameters the built-in knows. Lower-case ke
   .params file: tab-separated vehicle, component, name, value, type), written as ``param set``
   lines into the run's copy of px4-rc.params;
 * ``rate=HZ`` (px4): the bridge's lockstep rate (default 250, PX4's IMU_INTEG_RATE);
+* ``mavlink=lean|gcs|stock`` (px4): which of PX4's MAVLink set-up runs (see prepare_px4): ``lean``
+  (default) the GCS instance only, at PX4's normal-mode rates (the ground station asks for the
+  rates it needs); ``gcs`` the GCS instance with the stock 50 Hz stream lines; ``stock`` all four
+  instances of PX4's px4-rc.mavlink (GCS, API/offboard on UDP 14540 + N, camera payload, gimbal);
 * ``speedup=X`` (arducopter): SIM_SPEEDUP (default 1000, i.e. as fast as the lockstep goes);
 * ``pipeline=1`` (arducopter): the bridge's ``--pipeline`` mode (physics stepped while ArduCopter
   computes the next frame; one physics step of actuator latency; faster on two free cores).
@@ -81,7 +85,8 @@ PX4_RATE_HZ = 250.0
 # option keys each kind takes (lower-case keys; upper-case keys are autopilot parameters)
 _OPTIONS = {"builtin": ("physics",),
             "arducopter": ("params", "defaults", "speedup", "pipeline", "gate", "settle"),
-            "px4": ("params", "defaults", "rate", "gate", "settle")}
+            "px4": ("params", "defaults", "rate", "gate", "settle", "mavlink")}
+PX4_MAVLINK = ("lean", "gcs", "stock")   # ?mavlink=: what of PX4's px4-rc.mavlink runs (prepare_px4)
 
 
 @dataclass(frozen=True)
@@ -169,6 +174,8 @@ def parse_spec(text: str, where: str = "controller") -> ControllerSpec:
         else:
             build, _ = px4_build(target, where)
             check_px4_params(build, params, where)
+            if opts.get("mavlink", "lean") not in PX4_MAVLINK:
+                raise InputError(f"{where}: mavlink={opts['mavlink']!r}: expected one of {', '.join(PX4_MAVLINK)}")
             if "rate" in opts:
                 try:
                     if not 50.0 <= float(opts["rate"]) <= 2000.0:
@@ -627,6 +634,47 @@ def _px4_file_lines(path: str) -> list[str]:
 
 
 _PX4_GCS_LINE = re.compile(r"^(\s*mavlink start .*-u \$udp_gcs_port_local\b.*?)\s*(-o \S+)?\s*$")
+_PX4_GCS_PORT = re.compile(r"-u \$udp_gcs_port_local\b")
+
+
+def px4_mavlink_script(lines: Sequence[str], gcs_port: int, mavlink: str = "lean") -> list[str]:
+    """PX4's px4-rc.mavlink for one run: the GCS link sends to `gcs_port`; `mavlink` says what else runs.
+
+    * ``stock``: everything as the build has it (the GCS link, the API/offboard link to UDP 14540 + N,
+      the camera-payload and gimbal links, and the GCS link's 50 Hz streams of POSITION_TARGET_LOCAL_NED,
+      LOCAL_POSITION_NED, GLOBAL_POSITION_INT, ATTITUDE(_QUATERNION, _TARGET), SERVO_OUTPUT_RAW,
+      RC_CHANNELS, OPTICAL_FLOW_RAD);
+    * ``gcs``: only the GCS link (each other ``mavlink start`` and its ``mavlink stream`` lines become the
+      shell's no-op ``:``, so an if-block stays a valid if-block), with its stock stream lines;
+    * ``lean``: the GCS link only, without the stream lines: PX4's normal-mode set (HEARTBEAT,
+      SYS_STATUS, GPS_RAW_INT, EXTENDED_SYS_STATE, HOME_POSITION, MISSION_CURRENT, ... at 0.5-15 Hz;
+      STATUSTEXT, events, COMMAND_ACK, the mission protocol and MISSION_ITEM_REACHED as they happen),
+      and the ground station raises what it integrates (SERVO_OUTPUT_RAW 50 Hz, GLOBAL_POSITION_INT and
+      ATTITUDE 10 Hz) with SET_MESSAGE_INTERVAL, as it does on every autopilot.
+
+    Each MAVLink instance is a sender and a receiver thread woken by the lockstep clock: CPU for every
+    simulated second. ValueError if there is no GCS line to point at the ground station.
+    """
+    out: list[str] = []
+    done = False
+    for line in lines:
+        cmd = line.strip()
+        m = _PX4_GCS_LINE.match(line)
+        if m and not done:
+            out.append(f"{m.group(1)} -o {gcs_port}")
+            done = True
+            continue
+        if mavlink != "stock" and cmd.startswith("mavlink "):
+            gcs = bool(_PX4_GCS_PORT.search(cmd))
+            if (cmd.startswith("mavlink start") and not gcs) or (cmd.startswith("mavlink stream")
+                                                                 and (not gcs or mavlink == "lean")):
+                indent = line[:len(line) - len(line.lstrip())]
+                out.append(f"{indent}: # cpsdiff (mavlink={mavlink}) does not run: {cmd}")
+                continue
+        out.append(line)
+    if not done:
+        raise ValueError("no GCS 'mavlink start ... -u $udp_gcs_port_local' line to point at the ground station")
+    return out
 
 
 def prepare_px4(spec: ControllerSpec, instance: int, gcs_port: int, workdir: str,
@@ -634,8 +682,9 @@ def prepare_px4(spec: ControllerSpec, instance: int, gcs_port: int, workdir: str
     """A fresh rootfs and private etc/ for one PX4 run; returns (command, environment).
 
     The etc/ copy gets the run's parameters appended to init.d-posix/px4-rc.params (rcS sources it
-    after the airframe) and the GCS link of px4-rc.mavlink pointed at the harness port (`-o PORT`;
-    by default every instance sends to 14550).
+    after the airframe), and its px4-rc.mavlink rewritten by px4_mavlink_script: the GCS link pointed
+    at the harness port (`-o PORT`; by default every instance sends to 14550) and, unless the SPEC
+    says ``mavlink=stock``, PX4's other MAVLink instances left out.
     """
     build, binary = px4_build(spec.target)
     etc = os.path.join(workdir, "etc")
@@ -654,15 +703,10 @@ def prepare_px4(spec: ControllerSpec, instance: int, gcs_port: int, workdir: str
     if os.path.isfile(rc_mavlink):
         with open(rc_mavlink) as f:
             text = f.read().splitlines()
-        done = False
-        for i, line in enumerate(text):
-            m = _PX4_GCS_LINE.match(line)
-            if m and not done:
-                text[i] = f"{m.group(1)} -o {gcs_port}"
-                done = True
-        if not done:
-            raise InputError(f"{rc_mavlink}: no GCS 'mavlink start ... -u $udp_gcs_port_local' line to point at "
-                             f"the ground station")
+        try:
+            text = px4_mavlink_script(text, gcs_port, spec.option("mavlink", "lean") or "lean")
+        except ValueError as exc:
+            raise InputError(f"{rc_mavlink}: {exc}") from None
         with open(rc_mavlink, "w") as f:
             f.write("\n".join(text) + "\n")
     rootfs = _fresh_dir(os.path.join(workdir, "rootfs"))

@@ -428,3 +428,150 @@ def test_real_arducopter_ignoring_a_renamed_parameter_is_rejected_naming_it(tmp_
     assert {old.status, new.status} == {Status.OK, Status.REJECTED}, (old.status, old.reason, new.status, new.reason)
     bad, name = (old, "WPNAV_SPEED") if old.status is Status.REJECTED else (new, "WP_SPD")
     assert name in bad.reason and "no such parameter" in bad.reason, bad.reason
+
+
+# ---------------------------------------------------------------------- what of the autopilots runs (issue 13)
+_STOCK_RC_MAVLINK = """#!/bin/sh
+udp_offboard_port_local=$((14580+px4_instance))
+udp_offboard_port_remote=$((14540+px4_instance))
+udp_onboard_payload_port_local=$((14280+px4_instance))
+udp_onboard_payload_port_remote=$((14030+px4_instance))
+udp_onboard_gimbal_port_local=$((13030+px4_instance))
+udp_onboard_gimbal_port_remote=$((13280+px4_instance))
+udp_gcs_port_local=$((18570+px4_instance))
+
+# GCS link
+mavlink start -x -u $udp_gcs_port_local -r 4000000 -f
+mavlink stream -r 50 -s POSITION_TARGET_LOCAL_NED -u $udp_gcs_port_local
+mavlink stream -r 50 -s SERVO_OUTPUT_RAW_0 -u $udp_gcs_port_local
+
+# API/Offboard link
+mavlink start -x -u $udp_offboard_port_local -r 4000000 -f -m onboard -o $udp_offboard_port_remote
+mavlink stream -r 10 -s ATTITUDE -u $udp_offboard_port_local
+
+# Onboard link to gimbal
+mavlink start -x -u $udp_onboard_gimbal_port_local -r 400000 -f -m gimbal -o $udp_onboard_gimbal_port_remote
+
+if [ "$PX4_SIMULATOR" = "sihsim" ]; then
+	mavlink start -x -u 19450 -r 400000 -m custom -o 19410
+fi
+"""
+
+
+def _active(lines: list[str], prefix: str) -> list[str]:
+    return [ln.strip() for ln in lines if ln.strip().startswith(prefix)]
+
+
+@pytest.mark.parametrize("mode", ["lean", "gcs", "stock"])
+def test_px4_mavlink_option_says_which_links_run(mode, tmp_path):
+    """mavlink=lean (default): the GCS link alone, no stream lines; gcs: with its stream lines; stock: as built."""
+    from harness.launch import px4_mavlink_script, prepare_px4
+
+    build = tmp_path / "px4_sitl_default"
+    _fake_exe(build / "bin" / "px4")
+    posix = build / "etc" / "init.d-posix"
+    (posix / "airframes").mkdir(parents=True)
+    (posix / "airframes" / "10016_none_iris").write_text("#!/bin/sh\n")
+    (posix / "rcS").write_text("#!/bin/sh\n")
+    (posix / "px4-rc.params").write_text("#!/bin/sh\n")
+    (posix / "px4-rc.mavlink").write_text(_STOCK_RC_MAVLINK)
+    spec = parse_spec(f"px4:{build}" + ("" if mode == "lean" else f"?mavlink={mode}"))
+    work = tmp_path / "run"
+    work.mkdir()
+    prepare_px4(spec, 3, 45679, str(work))
+    script = work / "etc" / "init.d-posix" / "px4-rc.mavlink"
+    lines = script.read_text().splitlines()
+    starts, streams = _active(lines, "mavlink start"), _active(lines, "mavlink stream")
+    assert starts[0] == "mavlink start -x -u $udp_gcs_port_local -r 4000000 -f -o 45679"
+    if mode == "stock":
+        assert len(starts) == 4 and len(streams) == 3
+        assert lines == px4_mavlink_script(_STOCK_RC_MAVLINK.splitlines(), 45679, "stock")
+    else:
+        assert len(starts) == 1
+        assert streams == ([] if mode == "lean" else [s for s in _active(_STOCK_RC_MAVLINK.splitlines(), "mavlink stream")
+                                                       if s.endswith("$udp_gcs_port_local")])
+        assert any(ln.strip().startswith(": # cpsdiff (mavlink=") and "-m gimbal" in ln for ln in lines)
+    # still a valid shell script (the if-block keeps a command: the no-op ':')
+    assert subprocess.run(["sh", "-n", str(script)], capture_output=True).returncode == 0
+    with pytest.raises(InputError, match="mavlink="):
+        parse_spec(f"px4:{build}?mavlink=all")
+
+
+def test_native_logs_option_reaches_both_launchers(tmp_path):
+    """Campaigns (native logs off): ArduCopter LOG_BACKEND_TYPE 0, PX4 SDLOG_BACKEND 0; on: neither is set."""
+    from harness.launch import _px4_param_lines, arducopter_command
+
+    exe = _fake_exe(tmp_path / "bin" / "arducopter")
+    spec = parse_spec(f"arducopter:{exe}")
+    for native in (False, True):
+        work = tmp_path / f"ac{native}"
+        work.mkdir()
+        defaults = arducopter_command(spec, 7, 45678, SMOKE.home, str(work), native_logs=native)
+        defaults = defaults[defaults.index("--defaults") + 1].split(",")
+        assert (str(work / "nolog.parm") in defaults) is not native
+        if not native:
+            assert "LOG_BACKEND_TYPE 0" in (work / "nolog.parm").read_text()
+    build = tmp_path / "px4_sitl_default"
+    _fake_exe(build / "bin" / "px4")
+    (build / "etc" / "init.d-posix" / "airframes").mkdir(parents=True)
+    (build / "etc" / "init.d-posix" / "airframes" / "10016_none_iris").write_text("#!/bin/sh\n")
+    (build / "etc" / "init.d-posix" / "rcS").write_text("#!/bin/sh\n")
+    px4 = parse_spec(f"px4:{build}")
+    assert "param set SDLOG_BACKEND 0" in _px4_param_lines(px4, native_logs=False)
+    assert not any("SDLOG_BACKEND" in ln for ln in _px4_param_lines(px4, native_logs=True))
+
+
+def _fly_smoke_logged(spec_text: str, tmp_path, instance: int, native_logs: bool):
+    from harness.run import RunOptions, fly_one
+
+    mission = SMOKE.mission("smoke")
+    opts = RunOptions(budgets=SMOKE.budgets.to_watchdog(mission, SMOKE.home), energy=SMOKE.energy,
+                      fence=SMOKE.fence.to_watchdog(), seed=SMOKE.seed, native_logs=native_logs)
+    return fly_one(parse_spec(spec_text), Input(mission), SMOKE.home, opts, str(tmp_path), instance).result
+
+
+def _vehicle_messages(tlog: str) -> dict[str, list[float]]:
+    """Vehicle time (s, of the latest SERVO_OUTPUT_RAW) of every message the vehicle sent, by type."""
+    from pymavlink import mavutil
+
+    m = mavutil.mavlink_connection(tlog, dialect="ardupilotmega")
+    clock, seen = 0.0, {}
+    while True:
+        msg = m.recv_match()
+        if msg is None:
+            return seen
+        if msg.get_srcSystem() == 255:
+            continue
+        t = msg.get_type()
+        if t == "SERVO_OUTPUT_RAW":
+            clock = max(clock, msg.time_usec / 1e6)
+        if t == "UNKNOWN_410":             # PX4's EVENT (not in the ardupilotmega dialect)
+            t = "EVENT"
+        seen.setdefault(t, []).append(clock)
+
+
+@pytest.mark.skipif(not PX4, reason=ENABLE_HINT)
+def test_real_px4_lean_flies_smoke_with_what_the_harness_reads_and_keeps_its_ulog(tmp_path):
+    """PX4 with only its GCS link (mavlink=lean, the default) flies smoke.yaml; --native-logs still gives a ULog."""
+    r = _fly_smoke_logged(f"px4:{PX4}", tmp_path, 36, native_logs=True)
+    assert r.status is Status.OK, (r.status, r.reason)
+    assert any(p.endswith(".ulg") for p in r.native_logs), r.native_logs
+    out = (tmp_path / "px4.stdout.log").read_text(errors="replace")
+    assert out.count("[mavlink] mode:") == 1, [ln for ln in out.splitlines() if "[mavlink] mode:" in ln]
+    seen = _vehicle_messages(str(tmp_path / "flight.tlog"))
+    for t in ("HEARTBEAT", "SYS_STATUS", "GPS_RAW_INT", "HOME_POSITION", "GLOBAL_POSITION_INT", "ATTITUDE",
+              "EXTENDED_SYS_STATE", "MISSION_CURRENT", "MISSION_ITEM_REACHED", "MISSION_REQUEST_INT",
+              "MISSION_ACK", "MISSION_COUNT", "MISSION_ITEM_INT", "COMMAND_ACK", "PARAM_VALUE"):
+        assert t in seen, (t, sorted(seen))
+    assert "STATUSTEXT" in seen or "EVENT" in seen
+    # SERVO_OUTPUT_RAW at the 50 Hz the ground station asks for, through the flight
+    t = [x for x in seen["SERVO_OUTPUT_RAW"] if x > 15.0]
+    assert len(t) > 40 * (t[-1] - t[0]), len(t)
+    assert 8.0 < r.flight_time_s < 120.0 and 15.0 < r.mean_current_a < 40.0
+
+
+@need_ac
+def test_real_arducopter_native_logs_keep_its_dataflash_log(tmp_path):
+    r = _fly_smoke_logged(f"arducopter:{ARDUCOPTER}", tmp_path, 37, native_logs=True)
+    assert r.status is Status.OK, (r.status, r.reason)
+    assert any(p.lower().endswith(".bin") for p in r.native_logs), r.native_logs
