@@ -40,6 +40,7 @@ RETRY_EVERY_S = 1.0            # between two attempts of a refused arm / mission
 WAIT_STEP_S = 0.25             # gate step while only waiting (readiness, between retries): fewer holds
 _INT_PARAM_TYPES = (1, 2, 3, 4, 5, 6)   # MAV_PARAM_TYPE_UINT8 .. INT32
 LANDED_IN_AIR = 2              # EXTENDED_SYS_STATE.landed_state MAV_LANDED_STATE_IN_AIR
+POWERED_PWM = 1050             # a motor output above this drives the vehicle (disarmed: 900-1000, armed idle 1100+)
 DISARM_IN_AIR_M = 2.0          # a disarm this high above home (estimated) is one in the air
 SEND_SETTLE_S = 0.005          # wall time between a send and the next gate step (see pump)
 SETTLE_STEP_S = 1.0            # gate step while waiting for the family's start time (nothing to decide)
@@ -138,6 +139,7 @@ class GroundStation:
         self.mission_count = 0                 # items of the uploaded mission (without ArduPilot's home)
         self.furthest_index = -1               # the furthest mission item current or reached during the flight
         self.disarmed_at: tuple[float, int, int] | None = None   # (altitude m, landed_state, furthest item)
+        self._powered_alt_m = -math.inf   # altitude at the last SERVO_OUTPUT_RAW with a motor above POWERED_PWM
         self.end_sim_s: float | None = None   # the vehicle clock at the disarm that ended the flight
         self._servo_wrap = 0
         self._servo_last = -1
@@ -210,6 +212,8 @@ class GroundStation:
             if self.recording:
                 pwms = (m.servo1_raw, m.servo2_raw, m.servo3_raw, m.servo4_raw, m.servo5_raw, m.servo6_raw,
                         m.servo7_raw, m.servo8_raw)
+                if max(pwms[:4]) > POWERED_PWM:
+                    self._powered_alt_m = v.rel_alt_m
                 if self.energy.add(t_us, pwms):
                     en = self.energy
                     self.trace.add(t_us / 1e6, self.pos_ned, pwms[:4], en.model.current_a(pwms),
@@ -235,7 +239,8 @@ class GroundStation:
                 # are not part of it (otherwise the window's end would depend on batch timing).
                 self.recording = False
                 self.end_sim_s = v.sim_s
-                self.disarmed_at = (v.rel_alt_m, v.landed_state, self.furthest_index)
+                # where the motors last drove the vehicle: the 1 Hz HEARTBEAT can come a second into a fall
+                self.disarmed_at = (max(v.rel_alt_m, self._powered_alt_m), v.landed_state, self.furthest_index)
             v.armed = armed
             v.custom_mode = m.custom_mode
             v.mode = self.dialect.mode_name(m.custom_mode) if self.dialect else ""
