@@ -276,9 +276,11 @@ class Sensors:
         fn, fe, fd = self._mag_field if self._mag_field is not None else self.field_ned(state.lat_deg)
         w, x, y, z = state.quat
         # v_body = R^T v_ned, R = rotation body -> NED of the unit quaternion [w, x, y, z]
-        bx = (1 - 2 * (y * y + z * z)) * fn + 2 * (x * y + w * z) * fe + 2 * (x * z - w * y) * fd
-        by = 2 * (x * y - w * z) * fn + (1 - 2 * (x * x + z * z)) * fe + 2 * (y * z + w * x) * fd
-        bz = 2 * (x * z + w * y) * fn + 2 * (y * z - w * x) * fe + (1 - 2 * (x * x + y * y)) * fd
+        # (each product once: the same IEEE operations as writing them out in every term)
+        xx, yy, zz, xy, xz, yz, wx, wy, wz = x * x, y * y, z * z, x * y, x * z, y * z, w * x, w * y, w * z
+        bx = (1 - 2 * (yy + zz)) * fn + 2 * (xy + wz) * fe + 2 * (xz - wy) * fd
+        by = 2 * (xy - wz) * fn + (1 - 2 * (xx + zz)) * fe + 2 * (yz + wx) * fd
+        bz = 2 * (xz + wy) * fn + 2 * (yz - wx) * fe + (1 - 2 * (xx + yy)) * fd
         nz = self._mag
         i = nz.take()
         b = nz._buf

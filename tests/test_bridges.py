@@ -322,6 +322,71 @@ def _sitl_reads(libc, line: bytes) -> dict:
     return out
 
 
+def test_json_reply_parts_and_float32_safety_check():
+    """The three-part reply is encode_state's format; the message-wide safety check is float32_safe per value."""
+    import math
+    import random
+
+    from aircraft.links import ardupilot_json as J
+
+    assert J._HEAD + J._MID + J._TAIL == J._STATE
+    rnd = random.Random(7)
+    tie = 1.0 + 2.0 ** -24
+    edges = [0.0, -0.0, tie, -tie, math.nextafter(tie, 2.0), 2.0 ** -126, math.nextafter(2.0 ** -126, 0.0),
+             2.0 ** -126 - 2.0 ** -150, 2.0 ** -150, 1e-40, 5e-324, 3.4e38, 1.0, 12.6]
+
+    def value() -> float:
+        k = rnd.random()
+        if k < 0.1:
+            return rnd.choice(edges)
+        if k < 0.15:                                   # an exact float32 rounding tie, any exponent
+            return ((rnd.getrandbits(23) | 1 << 23) + 0.5) * 2.0 ** rnd.randint(-140, 100) * rnd.choice((1, -1))
+        return rnd.uniform(-1, 1) * 10.0 ** rnd.randint(-45, 38)
+
+    unsafe = 0
+    for _ in range(20000):
+        f = tuple(value() for _ in range(rnd.choice((1, 2, 18))))
+        f = (f * 18)[:18]
+        try:
+            J._F18.pack(*f)
+        except OverflowError:                          # the encoder writes those exact before checking
+            continue
+        want = all(J.float32_safe(x) for x in f)
+        assert J._all_float32_safe(f, J._D18.pack(*f)) == want, f
+        unsafe += not want
+    assert unsafe > 1000
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's strtof is the one ArduPilot SITL uses")
+def test_float32_safe_values_read_back_as_their_float32():
+    """For every value float32_safe accepts, glibc's strtof of its 17-digit text is its float32 (and ties are refused)."""
+    import ctypes
+    import math
+    import random
+    import struct
+
+    from aircraft.links.ardupilot_json import float32_safe
+
+    libc = _glibc()
+    libc.strtof.restype = ctypes.c_float
+    libc.strtof.argtypes = [ctypes.c_char_p, ctypes.c_void_p]
+    rnd = random.Random(8)
+    refused = 0
+    for i in range(60000):
+        if i % 3 == 0:                                 # ties and their neighbours
+            x = ((rnd.getrandbits(23) | 1 << 23) + 0.5) * 2.0 ** rnd.randint(-149, 104)
+            x = (x, math.nextafter(x, math.inf), math.nextafter(x, 0.0))[i % 9 // 3]
+        else:
+            x = rnd.uniform(-1, 1) * 2.0 ** rnd.randint(-160, 127)
+        if not float32_safe(x):
+            refused += 1
+            continue
+        f32 = struct.unpack("<f", struct.pack("<f", x))[0]
+        assert struct.pack("<f", libc.strtof(b"%.17g" % x, None)) == struct.pack("<f", f32), x
+        assert struct.pack("<f", libc.strtof(b"%.9g" % f32, None)) == struct.pack("<f", f32), x
+    assert refused > 10000
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's parser is the one ArduPilot SITL uses")
 def test_json_float32_numbers_are_read_by_sitl_as_the_exact_ones():
     """float32 replies: glibc's sscanf/atof (what SIM_JSON.cpp calls) store the same bits as from the exact text."""

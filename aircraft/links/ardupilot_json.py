@@ -41,7 +41,7 @@ from typing import Sequence
 from aircraft.links import motors_from_pwm
 
 __all__ = ["SERVO16", "SERVO32", "MAGIC16", "MAGIC32", "BASE_PORT", "NUMBERS", "port_for", "encode_servo",
-           "decode_servo", "encode_state", "ReplyEncoder", "parse_reply", "JsonServer"]
+           "decode_servo", "encode_state", "float32_safe", "ReplyEncoder", "parse_reply", "JsonServer"]
 
 SERVO16 = struct.Struct("<HHI16H")
 SERVO32 = struct.Struct("<HHI32H")
@@ -101,11 +101,42 @@ def encode_state(state, battery_v: float, battery_a: float, no_time_sync: bool =
 
 NUMBERS = ("exact", "float32")
 _F18 = struct.Struct("<18f")
-_UP, _DOWN = 1.0 + 2.0 ** -40, 1.0 - 2.0 ** -40
+_D18 = struct.Struct("<18d")
+_LOW_WORDS = struct.Struct("<" + "I4x" * 18)      # the low 32 bits of each of 18 packed doubles
+_D4 = struct.Struct("<4d")
+_LOW29, _TIE29 = (1 << 29) - 1, 1 << 28          # the double's bits below float32 precision; their tie
+_TIE_WORDS = frozenset(_TIE29 | k << 29 for k in range(8))   # low words whose 29 low bits are the tie
+_FLT_MIN = 2.0 ** -126                            # the smallest normal float32
+# The reply in three parts: the numbers that move every step, velocity_wind + battery.voltage (constant
+# unless a gust blows: formatted once per value and reused), battery.current with the rest.
+_HEAD = ('\n{"timestamp":%.17g,"imu":{"gyro":[%.17g,%.17g,%.17g],"accel_body":[%.17g,%.17g,%.17g]},'
+         '"position":[%.17g,%.17g,%.17g],"quaternion":[%.17g,%.17g,%.17g,%.17g],"velocity":[%.17g,%.17g,%.17g],'
+         '"velocity_wind":[')
+_MID = '%.17g,%.17g,%.17g],"battery":{"voltage":%.17g,"current":'
+_TAIL = '%.17g},"on_ground":%d%s}\n'
 # float32 numbers: timestamp and position (read as double) keep 17 digits, the rest 9 (see ReplyEncoder)
-_STATE32 = ('\n{"timestamp":%.17g,"imu":{"gyro":[%.9g,%.9g,%.9g],"accel_body":[%.9g,%.9g,%.9g]},'
-            '"position":[%.17g,%.17g,%.17g],"quaternion":[%.9g,%.9g,%.9g,%.9g],"velocity":[%.9g,%.9g,%.9g],'
-            '"velocity_wind":[%.9g,%.9g,%.9g],"battery":{"voltage":%.9g,"current":%.9g},"on_ground":%d%s}\n')
+_HEAD32 = ('\n{"timestamp":%.17g,"imu":{"gyro":[%.9g,%.9g,%.9g],"accel_body":[%.9g,%.9g,%.9g]},'
+           '"position":[%.17g,%.17g,%.17g],"quaternion":[%.9g,%.9g,%.9g,%.9g],"velocity":[%.9g,%.9g,%.9g],'
+           '"velocity_wind":[')
+_MID32 = '%.9g,%.9g,%.9g],"battery":{"voltage":%.9g,"current":'
+_TAIL32 = '%.9g},"on_ground":%d%s}\n'
+
+
+def float32_safe(x: float) -> bool:
+    """True if x rounds to float32 the same from itself and from its 17-digit text (see ReplyEncoder).
+
+    Zero, or a normal float32 magnitude (2^-126 <= |x| < 2^128) whose 29 bits below float32 precision
+    are not exactly the rounding tie: no float32 rounding boundary then lies within one double step of
+    x, and the 17-digit text is within half a step of it.
+    """
+    bits = struct.unpack("<Q", struct.pack("<d", x))[0]
+    return x == 0.0 or (_FLT_MIN <= abs(x) < 2.0 ** 128 and bits & _LOW29 != _TIE29)
+
+
+def _all_float32_safe(values: tuple, doubles: bytes) -> bool:
+    """float32_safe of every value (`doubles` = their packed bits), in a few C-level passes."""
+    return (_TIE_WORDS.isdisjoint(_LOW_WORDS.unpack(doubles))
+            and min(filter(None, map(abs, values)), default=1.0) >= _FLT_MIN)
 
 
 class ReplyEncoder:
@@ -121,19 +152,23 @@ class ReplyEncoder:
     into Vector3f and ``quaternion`` with ``%f`` into floats (the shared build reads these six: its
     "JSON received:" list); later masters also read ``velocity_wind`` with ``%f`` and
     ``battery.voltage`` / ``battery.current`` with atof into a double stored as a float. glibc's
-    strtof / strtod round correctly, so, for a value x that ``exact`` writes as the 17-digit s17(x):
+    strtof / strtod round correctly. For a value x, ``exact`` writes s17(x), 17 significant digits,
+    which reads back as x: |s17(x) - x| <= half a double step. Then, if x is zero or a normal
+    float32 magnitude that is not exactly a float32 rounding tie (:func:`float32_safe`):
 
-    * if x(1 - 2^-40) and x(1 + 2^-40) round to the same float32 F, every decimal between them
-      reads as F (rounding is monotonic), and s17(x) lies between them (|s17(x) - x| <= 2^-53 |x|);
-      so ``%f`` read F from the old text, and the cast of atof's double gave F as well (x is between);
+    * the float32 rounding boundaries nearest x are ties, which are doubles: at least one double
+      step away from x, so none lies between x and s17(x): ``%f`` read s17(x) as F, the float32
+      nearest x, and the cast of atof's double (x itself) gives F too;
     * ``%.9g`` of F is within 5e-9 |F| of F (nine significant digits), well inside F's rounding
       interval (half a float32 step is at least 2^-25 |F|, 3e-8 |F|; atof's double adds 2^-53 |F|):
       ``%f`` reads it as F, and atof's double casts to F.
 
-    A message with a value for which the two bounds differ (x on or within 2^-40 of a float32
-    rounding tie, about one value in 65000), that does not fit a float32, or that is not finite,
-    is written ``exact``: the very text ArduPilot read before. tests/test_bridges.py checks both
-    against glibc's own sscanf / strtod.
+    A message with any other value (exactly a tie: about one value in 5e8; a float32 subnormal,
+    beyond float32, not finite) is written ``exact``: the very text ArduPilot read before.
+    tests/test_bridges.py checks both against glibc's own sscanf / atof.
+
+    Both formats keep the text of velocity_wind and battery.voltage from the last step while their
+    bits stay the same (they only move with a gust): the same bytes, formatted once.
     """
 
     def __init__(self, numbers: str = "exact", no_time_sync: bool = False) -> None:
@@ -142,27 +177,40 @@ class ReplyEncoder:
         self.numbers = numbers
         self.no_time_sync = no_time_sync
         self._suffix = _NO_TIME_SYNC if no_time_sync else ""
-        self.exact_fallbacks = 0           # float32 messages written exact (a value at a float32 tie)
+        self.exact_fallbacks = 0           # float32 messages written exact (a value no float32 text can carry)
+        self._mid_key: bytes | None = None
+        self._mid = ""
         self.encode = self._float32 if numbers == "float32" else self._exact
 
     def _exact(self, state, battery_v: float, battery_a: float) -> bytes:
-        return encode_state(state, battery_v, battery_a, self.no_time_sync)
+        g, a, p, q, v, w = state.gyro, state.accel_body, state.pos_ned, state.quat, state.vel_ned, state.wind_ned
+        key = _D4.pack(w[0], w[1], w[2], battery_v)
+        if key != self._mid_key:
+            self._mid_key, self._mid = key, _MID % (w[0], w[1], w[2], battery_v)
+        text = (_HEAD % (state.time_s, g[0], g[1], g[2], a[0], a[1], a[2], p[0], p[1], p[2], q[0], q[1], q[2], q[3],
+                         v[0], v[1], v[2])
+                + self._mid + _TAIL % (battery_a, 1 if state.on_ground else 0, self._suffix))
+        if "nan" in text or "inf" in text:
+            return encode_state(state, battery_v, battery_a, self.no_time_sync)
+        return text.encode()
 
     def _float32(self, state, battery_v: float, battery_a: float) -> bytes:
         g, a, q, v, w = state.gyro, state.accel_body, state.quat, state.vel_ned, state.wind_ned
         f = (g[0], g[1], g[2], a[0], a[1], a[2], q[0], q[1], q[2], q[3], v[0], v[1], v[2], w[0], w[1], w[2],
              battery_v, battery_a)
         try:
-            hi = _F18.pack(*[x * _UP for x in f])
-            lo = _F18.pack(*[x * _DOWN for x in f])
-        except OverflowError:             # beyond float32: the text it read before
-            hi, lo = b"", b"-"
-        if hi == lo:
+            packed = _F18.pack(*f)        # OverflowError beyond float32; NaN and inf are caught below
+        except OverflowError:
+            packed = None
+        if packed is not None and _all_float32_safe(f, _D18.pack(*f)):
+            r = _F18.unpack(packed)
+            key = packed[52:68]           # velocity_wind and battery.voltage as float32
+            if key != self._mid_key:
+                self._mid_key, self._mid = key, _MID32 % (r[13], r[14], r[15], r[16])
             p = state.pos_ned
-            r = _F18.unpack(hi)
-            text = _STATE32 % (state.time_s, r[0], r[1], r[2], r[3], r[4], r[5], p[0], p[1], p[2], r[6], r[7], r[8],
-                               r[9], r[10], r[11], r[12], r[13], r[14], r[15], r[16], r[17],
-                               1 if state.on_ground else 0, self._suffix)
+            text = (_HEAD32 % (state.time_s, r[0], r[1], r[2], r[3], r[4], r[5], p[0], p[1], p[2], r[6], r[7], r[8],
+                               r[9], r[10], r[11], r[12])
+                    + self._mid + _TAIL32 % (r[17], 1 if state.on_ground else 0, self._suffix))
             if "nan" not in text and "inf" not in text:
                 return text.encode()
         self.exact_fallbacks += 1

@@ -42,7 +42,7 @@ _HEADER = struct.Struct("<BBBBBBBHB")
 class FramePacker:
     """Packs one MAVLink message type into MAVLink 2 frames; `pack` takes the fields in wire order."""
 
-    __slots__ = ("msg_class", "wire", "_pack", "_head", "_extra", "_crc", "_size")
+    __slots__ = ("msg_class", "wire", "_pack", "_heads", "_extra", "_crc")
 
     def __init__(self, msg_class: Any, src_system: int, src_component: int, seq: int = 0) -> None:
         self.msg_class = msg_class
@@ -52,18 +52,15 @@ class FramePacker:
             names[wire] = msg_class.fieldnames[decl]
         self.wire: tuple[str, ...] = tuple(names)
         self._pack = msg_class.unpacker.pack
-        self._size = msg_class.unpacker.size
         msg_id = msg_class.id
-        # the header without its length byte: (0xFD,) + len + the rest
-        head = _HEADER.pack(0xFD, 0, 0, 0, seq & 0xFF, src_system, src_component, msg_id & 0xFFFF, msg_id >> 16)
-        self._head = (head[:1], head[2:])
+        # the header after its 0xFD, for every payload length (a truncated payload is 1..size bytes)
+        self._heads = tuple(_HEADER.pack(0xFD, n, 0, 0, seq & 0xFF, src_system, src_component, msg_id & 0xFFFF,
+                                         msg_id >> 16)[1:] for n in range(msg_class.unpacker.size + 1))
         self._extra = bytes([msg_class.crc_extra])
-        self._crc = _mcrf4xx
+        self._crc = _mcrf4xx if _mcrf4xx is not None else (lambda data, _start: crc16(data))
 
     def pack(self, *wire_values: Any) -> bytes:
         """One frame; `wire_values` are the message's fields in wire order (arrays flattened)."""
         payload = self._pack(*wire_values).rstrip(b"\0") or b"\0"
-        start, rest = self._head
-        body = bytes((len(payload),)) + rest + payload
-        crc = self._crc(body + self._extra, 0xFFFF) if self._crc is not None else crc16(body + self._extra)
-        return start + body + crc.to_bytes(2, "little")
+        body = self._heads[len(payload)] + payload
+        return b"\xfd" + body + self._crc(body + self._extra, 0xFFFF).to_bytes(2, "little")

@@ -157,7 +157,9 @@ def _timeval(seconds: float) -> bytes:
 
 
 def _i16(x: float) -> int:
-    return max(-32767, min(32767, int(round(x))))
+    """round(x) clipped to +-32767 (an int16 field)."""
+    v = round(x)
+    return v if -32767 <= v <= 32767 else (32767 if v > 0 else -32767)
 
 
 class _Intervals:
@@ -242,7 +244,7 @@ class HilServer:
     def batch(self, state) -> bytes:
         """The messages of one step, HIL_SENSOR last (the bytes of aircraft.links.reference.pymavlink_batch)."""
         t = state.time_s
-        t_us = CLOCK_START_US + int(round(t * 1e6))
+        t_us = CLOCK_START_US + round(t * 1e6)
         iv = self.intervals
         sens = self.sensors
         out = b""
@@ -250,26 +252,26 @@ class HilServer:
         if fix is not None:
             vn, ve, vd = fix.vel_ned
             ground = math.hypot(vn, ve)
-            cog = int(round(math.degrees(math.atan2(ve, vn)) * 100.0)) % 36000 if ground > 0.2 else 65535
+            cog = round(math.degrees(math.atan2(ve, vn)) * 100.0) % 36000 if ground > 0.2 else 65535
             out = self._gps.pack(
-                GPS_EPOCH_US + int(round(t * 1e6)), int(round(fix.lat_deg * 1e7)), int(round(fix.lon_deg * 1e7)),
-                int(round(fix.alt_m * 1000.0)), min(65534, int(round(fix.eph_m * 100.0))),
-                min(65534, int(round(fix.epv_m * 100.0))), min(65534, int(round(ground * 100.0))),
+                GPS_EPOCH_US + round(t * 1e6), round(fix.lat_deg * 1e7), round(fix.lon_deg * 1e7),
+                round(fix.alt_m * 1000.0), min(65534, round(fix.eph_m * 100.0)),
+                min(65534, round(fix.epv_m * 100.0)), min(65534, round(ground * 100.0)),
                 _i16(vn * 100.0), _i16(ve * 100.0), _i16(vd * 100.0), cog, fix.fix_type, fix.satellites, 0, 0)
         if iv.due(MSG_HIL_STATE_QUATERNION, t_us):
             v, w, a = state.vel_ned, state.wind_ned, state.accel_body
             air = math.sqrt((v[0] - w[0]) ** 2 + (v[1] - w[1]) ** 2 + (v[2] - w[2]) ** 2)
             g, q = state.gyro, state.quat
-            speed = min(65535, int(round(air * 100.0)))
+            speed = min(65535, round(air * 100.0))
             out += self._hsq.pack(
                 t_us, q[0], q[1], q[2], q[3], g[0], g[1], g[2],
-                int(round(state.lat_deg * 1e7)), int(round(state.lon_deg * 1e7)), int(round(state.alt_m * 1000.0)),
+                round(state.lat_deg * 1e7), round(state.lon_deg * 1e7), round(state.alt_m * 1000.0),
                 _i16(v[0] * 100.0), _i16(v[1] * 100.0), _i16(v[2] * 100.0), speed, speed,
                 _i16(a[0] * _MG), _i16(a[1] * _MG), _i16(a[2] * _MG))
         if iv.watched:
             core = self.core
             if iv.due(MSG_BATTERY_STATUS, t_us):
-                mv = min(65534, int(round(core.battery_voltage_v * 1000.0)))
+                mv = min(65534, round(core.battery_voltage_v * 1000.0))
                 out += self._battery.pack(-1, -1, 32767, mv, 65535, 65535, 65535, 65535, 65535, 65535, 65535, 65535,
                                           65535, _i16(core.battery_current_a * 100.0), 0, 1, 2, -1, 0, 0, 0, 0, 0,
                                           0, 0, 0)
