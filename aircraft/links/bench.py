@@ -1,18 +1,28 @@
 """Benchmark group `real`: the real autopilot binaries, per family and as a real-against-real campaign.
 
 Runs where the binaries are: CPSDIFF_ARDUCOPTER / CPSDIFF_PX4, else the shared builds next to the
-repository (../shared/autopilots; harness.launch.real_autopilot). Figures, per family (`real.arducopter.*`,
-`real.px4.*`), measured in the configuration cpsdiff flies (ArduCopter at SIM_RATE_HZ 800, PX4 at 250 Hz):
+repository (../shared/autopilots; harness.launch.real_autopilot). Each new figure is printed next to
+the old way, measured in the same run (the machine is shared: compare within a run). Per family
+(`real.arducopter.*`, `real.px4.*`; ArduCopter at SIM_RATE_HZ 800, PX4 at 250 Hz):
 
-* ``flight_rtf``: real-time factor (simulated s per wall s) of Fig. 3's horizontal mission through
-  the bridge and the whole harness (ground station, clock gate, energy, watchdog), over the
-  motors-running part of the flight;
-* ``bridge_rtf`` / ``ceiling_rtf`` / ``bridge_share``: the binary idle against the bridge, against a
-  trivial responder that only answers with a precomputed resting state (its ceiling), and bridge /
-  ceiling in % (like for like: both idle, best of ROUNDS);
+* ``flight_rtf`` / ``flight_rtf_stock``: real-time factor (simulated s per wall s) of Fig. 3's
+  horizontal mission through the bridge and the whole harness, over the motors-running part of the
+  flight, in the configuration campaigns fly (native logs off; PX4 ``mavlink=lean``) and in the stock
+  one (ArduCopter logging DataFlash; PX4 logging ULog with its four MAVLink instances, ``mavlink=stock``);
+* ``ceiling_rtf`` (lean) / ``ceiling_rtf_*`` (PX4 ``_nolog_stock_mavlink``; both ``_stock``): the binary
+  idle against a trivial responder (a precomputed resting state; the autopilot's own limit), and
+  ``autopilot_cpu_ms*``: the autopilot's CPU (all its threads) per simulated second in those runs;
+* ``bridge_rtf`` / ``bridge_rtf_old``: idle against the bridge (the JsonServer / HilServer that `cpsdiff
+  physics` runs, in a thread here) with its new encoder (ArduCopter: float32 numbers; PX4: frames
+  packed by aircraft.links.mavlink_frames) and its old one (the 17-digit text; pymavlink's packing,
+  aircraft.links.reference); ``bridge_share`` / ``bridge_share_old`` = bridge / ceiling in %;
+  ``bridge_cpu_us`` / ``bridge_cpu_us_old``: the bridge thread's CPU per physics step;
 * ``start_to_armed_s``, ``disarm_to_exit_s``: the fixed cost of one run of the smoke mission in wall
   seconds: from launching the processes to the armed vehicle (boot, readiness, upload, read-back, the
   wait for the start time through the clock gate), and from the disarm to every process ended.
+
+Idle runs alternate between the kinds, ROUNDS times; the best of each is reported (a shared machine
+only ever makes a run slower). CPU figures are the least sensitive to the machine's other load.
 
 And for the pair, real ArduCopter against real PX4 on the paper's input space (random search, seed 1,
 CAMPAIGN_EVALS evaluations), next to the built-in pair on the same inputs:
@@ -24,6 +34,7 @@ Nothing is yielded where neither binary is found.
 """
 from __future__ import annotations
 
+import glob
 import os
 import select
 import socket
@@ -31,15 +42,62 @@ import struct
 import tempfile
 import threading
 import time
-from typing import Iterator
+from dataclasses import dataclass
+from typing import Callable, Iterator
 
-CEILING_S = 5.0          # wall seconds measured per idle run (after its first 2 s)
+CEILING_S = 5.0          # wall seconds measured per idle run (after its warm-up)
 ROUNDS = 2               # idle runs of each kind, alternating; the best of each is reported
 AC_RATE_HZ = 800.0       # SIM_RATE_HZ of sitl/params/arducopter-iris.parm, what cpsdiff flies
 CAMPAIGN_EVALS = 4       # evaluations per campaign figure
+AC_WARMUP_S, PX4_WARMUP_S = 2.0, 5.0
 
 
-def _flight_rtf(spec_text: str, log_dir: str) -> float:
+@dataclass(frozen=True)
+class Idle:
+    """One idle run: its real-time factor and what it cost, per simulated second and per step."""
+
+    rtf: float                 # simulated s per wall s
+    autopilot_cpu_s: float     # the autopilot's CPU (all threads) per simulated s
+    responder_cpu_us: float    # the responder's (bridge or trivial) thread CPU per physics step
+
+
+def process_cpu_s(pid: int) -> float:
+    """CPU seconds used so far by every thread of a process (/proc/PID/task/*/schedstat, ns)."""
+    total = 0
+    for path in glob.glob(f"/proc/{pid}/task/*/schedstat"):
+        try:
+            with open(path) as f:
+                total += int(f.read().split()[0])
+        except (OSError, ValueError, IndexError):
+            pass
+    return total / 1e9
+
+
+def thread_cpu_s(thread: threading.Thread) -> float:
+    """CPU seconds used so far by a thread of this process."""
+    return time.clock_gettime(time.pthread_getcpuclockid(thread.ident))
+
+
+def _measure(proc, thread: threading.Thread, steps: Callable[[], int], dt: float, warmup_s: float) -> Idle:
+    """Wait `warmup_s`, then count steps, wall time and CPU over CEILING_S."""
+    time.sleep(warmup_s)
+    s0, w0, a0, r0 = steps(), time.monotonic(), process_cpu_s(proc.pid), thread_cpu_s(thread)
+    time.sleep(CEILING_S)
+    s1, w1, a1, r1 = steps(), time.monotonic(), process_cpu_s(proc.pid), thread_cpu_s(thread)
+    n = s1 - s0
+    if n <= 0:
+        raise RuntimeError("the autopilot did not run in lockstep")
+    sim = n * dt
+    return Idle(sim / (w1 - w0), (a1 - a0) / sim, (r1 - r0) / n * 1e6)
+
+
+def _best(runs: list[Idle]) -> Idle:
+    """The best of each figure over runs (the machine's other load only makes a run slower)."""
+    return Idle(max(r.rtf for r in runs), min(r.autopilot_cpu_s for r in runs),
+                min(r.responder_cpu_us for r in runs))
+
+
+def _flight_rtf(spec_text: str, log_dir: str, native_logs: bool = False) -> float:
     """Fly Fig. 3 horizontal; real-time factor over the motors-running part of the flight."""
     from harness.config import load_scenario
     from harness.launch import InstancePool, parse_spec
@@ -56,7 +114,7 @@ def _flight_rtf(spec_text: str, log_dir: str) -> float:
             samples.append((m.time_usec / 1e6, time.monotonic()))
 
     opts = RunOptions(budgets=sc.budgets.to_watchdog(mission, sc.home), energy=sc.energy,
-                      fence=sc.fence.to_watchdog(), seed=sc.seed)
+                      fence=sc.fence.to_watchdog(), seed=sc.seed, native_logs=native_logs)
     flight = fly_one(parse_spec(spec_text), Input(mission), sc.home, opts, log_dir,
                      InstancePool(start=248, count=8).take(), listener=listener)
     if flight.result.status is not Status.OK or len(samples) < 2:
@@ -72,12 +130,13 @@ def _responder(stop: threading.Event, serve) -> threading.Thread:
     return t
 
 
-def _arducopter_idle(binary: str, log_dir: str, trivial: bool, pipeline: bool = False) -> float:
-    """ArduCopter idle on the ground at AC_RATE_HZ for CEILING_S: against the bridge or a trivial responder.
+def _arducopter_idle(binary: str, log_dir: str, responder: str = "float32", native_logs: bool = False) -> Idle:
+    """ArduCopter idle on the ground at AC_RATE_HZ for CEILING_S against the bridge or a trivial responder.
 
-    The trivial responder answers every servo packet with a precomputed resting state whose
-    timestamp advances 1/frame_rate per new frame; the bridge (the same JsonServer `cpsdiff physics`
-    runs, in a thread of this process) steps JSBSim. Returns simulated seconds per wall second.
+    `responder`: "trivial" answers every servo packet with a precomputed resting state whose
+    timestamp advances 1/frame_rate per new frame; "float32" / "exact" is the bridge (the JsonServer
+    `cpsdiff physics` runs, in a thread of this process) with that ReplyEncoder, stepping JSBSim.
+    `native_logs`: ArduCopter logs DataFlash (its default) or not (LOG_BACKEND_TYPE 0, as campaigns fly).
     """
     from aircraft.bridge import BridgeOptions, Stopper
     from aircraft.geo import Home
@@ -88,7 +147,7 @@ def _arducopter_idle(binary: str, log_dir: str, trivial: bool, pipeline: bool = 
     home = Home(40.4222, -86.9322, 180.0)
     frames = [0]
     stop = threading.Event()
-    if trivial:
+    if responder == "trivial":
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         sock.bind(("127.0.0.1", port_for(inst)))
         head = '\n{"timestamp":'
@@ -120,7 +179,7 @@ def _arducopter_idle(binary: str, log_dir: str, trivial: bool, pipeline: bool = 
         count = lambda: frames[0]          # noqa: E731
         close = sock.close
     else:
-        server = JsonServer(BridgeOptions(instance=inst, home=home, rate_hz=AC_RATE_HZ, pipeline=pipeline))
+        server = JsonServer(BridgeOptions(instance=inst, home=home, rate_hz=AC_RATE_HZ, json_numbers=responder))
         stopper = Stopper()
 
         def serve(stop: threading.Event) -> None:
@@ -132,137 +191,134 @@ def _arducopter_idle(binary: str, log_dir: str, trivial: bool, pipeline: bool = 
     th = _responder(stop, serve)
     spec = parse_spec(f"arducopter:{binary}")
     work = _fresh_dir(os.path.join(log_dir, "arducopter"))
-    proc = _start(arducopter_command(spec, inst, 9, home, work), log_dir, "arducopter", cwd=work)
+    proc = _start(arducopter_command(spec, inst, 9, home, work, native_logs=native_logs), log_dir, "arducopter",
+                  cwd=work)
     launched = Launched([proc], ["arducopter"], log_dir)
     try:
-        time.sleep(2.0)
-        f0, w0 = count(), time.monotonic()
-        time.sleep(CEILING_S)
-        f1, w1 = count(), time.monotonic()
+        return _measure(proc, th, count, 1.0 / AC_RATE_HZ, AC_WARMUP_S)
     finally:
         launched.stop()
         stop.set()
-        if not trivial:
+        if responder != "trivial":
             close()
         th.join(2.0)
-        if trivial:
+        if responder == "trivial":
             close()
         else:
             server.close()
-    if f1 <= f0:
-        raise RuntimeError(f"{binary}: no servo packets reached the {'responder' if trivial else 'bridge'}")
-    return (f1 - f0) / AC_RATE_HZ / (w1 - w0)
 
 
-def _px4_idle(build: str, log_dir: str) -> float:
-    """PX4 idle on the ground for CEILING_S against the bridge (a HilServer in a thread of this process)."""
+def _px4_idle(build: str, log_dir: str, responder: str = "struct", mavlink: str = "lean",
+              native_logs: bool = False) -> Idle:
+    """PX4 idle on the ground for CEILING_S against the bridge or a trivial responder.
+
+    `responder`: "trivial" answers each HIL_ACTUATOR_CONTROLS with the next resting HIL_SENSOR (a
+    constant reading, the time advanced; a HIL_GPS every 0.1 s); "struct" / "pymavlink" is the
+    bridge (a HilServer in a thread of this process) packing its frames with
+    aircraft.links.mavlink_frames or with pymavlink (aircraft.links.reference). `mavlink` is the SPEC
+    option (lean, gcs, stock), `native_logs` the ULog logger (SDLOG_BACKEND 0 without it).
+    """
+    from pymavlink.dialects.v20 import common as mavlink_dialect
+
     from aircraft.bridge import BridgeOptions, Stopper
     from aircraft.geo import Home
-    from aircraft.links.px4_hil import HilServer
+    from aircraft.links.mavlink_frames import FramePacker
+    from aircraft.links.px4_hil import CLOCK_START_US, FIELDS_ALL, GPS_EPOCH_US, HilServer, MavStream, port_for
+    from aircraft.links.reference import pymavlink_batch
     from harness.launch import InstancePool, Launched, _fresh_dir, _start, parse_spec, prepare_px4
 
     inst = InstancePool(start=240, count=8).take()
-    server = HilServer(BridgeOptions(link="px4-hil", instance=inst, home=Home(40.4222, -86.9322, 180.0),
-                                     rate_hz=250.0))
-    stopper = Stopper()
     stop = threading.Event()
-    th = _responder(stop, lambda _stop: server.serve(stopper))
-    spec = parse_spec(f"px4:{build}")
-    work = _fresh_dir(os.path.join(log_dir, "px4"))
-    cmd, env = prepare_px4(spec, inst, 9, work)
-    proc = _start(cmd, log_dir, "px4", cwd=os.path.join(work, "rootfs"), env=env)
-    launched = Launched([proc], ["px4"], log_dir)
-    try:
-        time.sleep(5.0)
-        s0, w0 = server.core.steps, time.monotonic()
-        time.sleep(CEILING_S)
-        s1, w1 = server.core.steps, time.monotonic()
-    finally:
-        launched.stop()
-        stopper.stop = True
-        th.join(2.0)
-        server.close()
-    if s1 <= s0:
-        raise RuntimeError(f"{build}: PX4 did not run in lockstep against the bridge")
-    return (s1 - s0) * server.core.dt / (w1 - w0)
-
-
-def _px4_ceiling(build: str, log_dir: str) -> float:
-    """PX4 against a responder that answers each HIL_ACTUATOR_CONTROLS with the next resting HIL_SENSOR."""
-    from pymavlink.dialects.v20 import common as mavlink
-
-    from harness.launch import InstancePool, Launched, _fresh_dir, _start, parse_spec, prepare_px4
-    from aircraft.links.px4_hil import CLOCK_START_US, FIELDS_ALL, GPS_EPOCH_US, MavStream, port_for
-
-    inst = InstancePool(start=240, count=8).take()   # ArduCopter: instances < 256
-    lst = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-    lst.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-    lst.bind(("127.0.0.1", port_for(inst)))
-    lst.listen(1)
-    steps = [0]
     dt_us = 4000
+    if responder == "trivial":
+        lst = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        lst.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        lst.bind(("127.0.0.1", port_for(inst)))
+        lst.listen(1)
+        steps = [0]
+        sensor = FramePacker(mavlink_dialect.MAVLink_hil_sensor_message, 1, 51)
+        gps = FramePacker(mavlink_dialect.MAVLink_hil_gps_message, 1, 51)
 
-    def serve(stop: threading.Event) -> None:
-        mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=51)
-        while not stop.is_set():
-            r, _, _ = select.select([lst], [], [], 0.2)
-            if r:
-                break
-        else:
-            return
-        conn, _ = lst.accept()
-        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        rx = MavStream((mavlink.MAVLink_hil_actuator_controls_message,))
-        t = CLOCK_START_US
-        lockstep = False
+        def serve(stop: threading.Event) -> None:
+            while not stop.is_set():
+                r, _, _ = select.select([lst], [], [], 0.2)
+                if r:
+                    break
+            else:
+                return
+            conn, _ = lst.accept()
+            conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            rx = MavStream((mavlink_dialect.MAVLink_hil_actuator_controls_message,))
+            t = CLOCK_START_US
+            lockstep = False
 
-        def send() -> None:
-            out = mavlink.MAVLink_hil_sensor_message(t, 0.0, 0.0, -9.80665, 0.0, 0.0, 0.0, 0.21, 0.0, 0.42,
-                                                     991.8, 0.0, 180.0, 13.8, FIELDS_ALL, 0).pack(mav)
-            if (t - CLOCK_START_US) % 100_000 == 0:
-                out = mavlink.MAVLink_hil_gps_message(GPS_EPOCH_US + t, 3, 404222000, -869322000, 180000, 100, 150,
-                                                      0, 0, 0, 0, 65535, 12, 0, 0).pack(mav) + out
-            conn.sendall(out)
+            def send() -> None:
+                out = sensor.pack(t, 0.0, 0.0, -9.80665, 0.0, 0.0, 0.0, 0.21, 0.0, 0.42, 991.8, 0.0, 180.0, 13.8,
+                                  FIELDS_ALL, 0)
+                if (t - CLOCK_START_US) % 100_000 == 0:
+                    out = gps.pack(GPS_EPOCH_US + t, 404222000, -869322000, 180000, 100, 150, 0, 0, 0, 0, 65535,
+                                   3, 12, 0, 0) + out
+                conn.sendall(out)
 
-        send()
-        while not stop.is_set():
-            r, _, _ = select.select([conn], [], [], 0.2 if lockstep else dt_us / 1e6)
-            got = False
-            if r:
-                try:
-                    data = conn.recv(65536)
-                except OSError:             # PX4 stopped: the measurement is over
-                    return
-                if not data:
-                    return
-                got = any(n == "HIL_ACTUATOR_CONTROLS" for n, _ in rx.feed(data))
-            if got or (not lockstep and not r):      # lockstep once PX4 answers; free-running before
-                lockstep = lockstep or got
-                t += dt_us
-                steps[0] += 1
-                send()
-        conn.close()
+            send()
+            while not stop.is_set():
+                r, _, _ = select.select([conn], [], [], 0.2 if lockstep else dt_us / 1e6)
+                got = False
+                if r:
+                    try:
+                        data = conn.recv(65536)
+                    except OSError:             # PX4 stopped: the measurement is over
+                        return
+                    if not data:
+                        return
+                    got = any(n == "HIL_ACTUATOR_CONTROLS" for n, _ in rx.feed(data))
+                if got or (not lockstep and not r):      # lockstep once PX4 answers; free-running before
+                    lockstep = lockstep or got
+                    t += dt_us
+                    steps[0] += 1
+                    send()
+            conn.close()
+        count = lambda: steps[0]          # noqa: E731
 
-    stop = threading.Event()
+        def close() -> None:
+            lst.close()
+    else:
+        server = HilServer(BridgeOptions(link="px4-hil", instance=inst, home=Home(40.4222, -86.9322, 180.0),
+                                         rate_hz=1e6 / dt_us))
+        if responder == "pymavlink":
+            server.batch = lambda state: pymavlink_batch(server, state)
+        stopper = Stopper()
+
+        def serve(stop: threading.Event) -> None:
+            server.serve(stopper)
+        count = lambda: server.core.steps  # noqa: E731
+
+        def close() -> None:
+            server.close()
     th = _responder(stop, serve)
-    spec = parse_spec(f"px4:{build}")
+    spec = parse_spec(f"px4:{build}?mavlink={mavlink}")
     work = _fresh_dir(os.path.join(log_dir, "px4"))
-    cmd, env = prepare_px4(spec, inst, 9, work)
+    cmd, env = prepare_px4(spec, inst, 9, work, native_logs=native_logs)
     proc = _start(cmd, log_dir, "px4", cwd=os.path.join(work, "rootfs"), env=env)
     launched = Launched([proc], ["px4"], log_dir)
     try:
-        time.sleep(5.0)
-        s0, w0 = steps[0], time.monotonic()
-        time.sleep(CEILING_S)
-        s1, w1 = steps[0], time.monotonic()
+        return _measure(proc, th, count, dt_us / 1e6, PX4_WARMUP_S)
     finally:
         launched.stop()
         stop.set()
+        if responder != "trivial":
+            stopper.stop = True
         th.join(2.0)
-        lst.close()
-    if s1 <= s0:
-        raise RuntimeError(f"{build}: PX4 did not run in lockstep against the trivial responder")
-    return (s1 - s0) * dt_us / 1e6 / (w1 - w0)
+        close()
+
+
+def _alternate(kinds: dict[str, Callable[[str], Idle]], tmp: str) -> dict[str, Idle]:
+    """Run each kind ROUNDS times, alternating; the best figures of each."""
+    runs: dict[str, list[Idle]] = {k: [] for k in kinds}
+    for i in range(ROUNDS):
+        for k, run in kinds.items():
+            runs[k].append(run(os.path.join(tmp, f"{k}{i}")))
+    return {k: _best(v) for k, v in runs.items()}
 
 
 def _fixed_cost(spec_text: str, log_dir: str, instance: int) -> tuple[float, float]:
@@ -288,7 +344,8 @@ def _fixed_cost(spec_text: str, log_dir: str, instance: int) -> tuple[float, flo
             armed[0] = now
 
     budgets = sc.budgets.to_watchdog(mission, sc.home)
-    opts = RunOptions(budgets=budgets, energy=sc.energy, fence=sc.fence.to_watchdog(), seed=sc.seed)
+    opts = RunOptions(budgets=budgets, energy=sc.energy, fence=sc.fence.to_watchdog(), seed=sc.seed,
+                      native_logs=False)
     t0 = time.monotonic()
     flight = fly_one(parse_spec(spec_text), Input(mission), sc.home, opts, log_dir, instance, listener=listener)
     t_end = time.monotonic()
@@ -310,7 +367,7 @@ def _campaign_rate(scenario_file: str, specs: tuple[str, str] | None, workers: i
 
 
 def real_autopilots() -> Iterator["Figure"]:
-    """The real binaries: real-time factors, fixed cost per run, and a real-against-real campaign's rate."""
+    """The real binaries: real-time factors and costs (new next to old), fixed cost per run, a real campaign's rate."""
     from harness.bench import Figure
     from harness.launch import real_autopilot
 
@@ -320,30 +377,29 @@ def real_autopilots() -> Iterator["Figure"]:
     if ac:
         with tempfile.TemporaryDirectory(prefix="cpsdiff-bench-") as tmp:
             flight = _flight_rtf(f"arducopter:{ac}", os.path.join(tmp, "flight"))
+            flight_stock = _flight_rtf(f"arducopter:{ac}", os.path.join(tmp, "flight-stock"), native_logs=True)
             start, stop = _fixed_cost(f"arducopter:{ac}", os.path.join(tmp, "cost"), 250)
-            # alternate, best of ROUNDS each: the machine is shared, single runs vary by +-30 %
-            bridge = ceiling = 0.0
-            for i in range(ROUNDS):
-                bridge = max(bridge, _arducopter_idle(ac, os.path.join(tmp, f"bridge{i}"), trivial=False))
-                ceiling = max(ceiling, _arducopter_idle(ac, os.path.join(tmp, f"ceiling{i}"), trivial=True))
-        yield Figure("real.arducopter.flight_rtf", flight, "x real time")
-        yield Figure("real.arducopter.bridge_rtf", bridge, "x real time")
-        yield Figure("real.arducopter.ceiling_rtf", ceiling, "x real time")
-        yield Figure("real.arducopter.bridge_share", 100.0 * bridge / ceiling, "%")
+            idle = _alternate({
+                "bridge": lambda d: _arducopter_idle(ac, d, "float32"),
+                "bridge_old": lambda d: _arducopter_idle(ac, d, "exact"),
+                "ceiling": lambda d: _arducopter_idle(ac, d, "trivial"),
+                "ceiling_stock": lambda d: _arducopter_idle(ac, d, "trivial", native_logs=True)}, tmp)
+        yield from _family_figures(Figure, "arducopter", flight, flight_stock, idle, ("ceiling_stock",), "frame")
         yield Figure("real.arducopter.start_to_armed_s", start, "s")
         yield Figure("real.arducopter.disarm_to_exit_s", stop, "s")
     if px4:
         with tempfile.TemporaryDirectory(prefix="cpsdiff-bench-") as tmp:
             flight = _flight_rtf(f"px4:{px4}", os.path.join(tmp, "flight"))
+            flight_stock = _flight_rtf(f"px4:{px4}?mavlink=stock", os.path.join(tmp, "flight-stock"), native_logs=True)
             start, stop = _fixed_cost(f"px4:{px4}", os.path.join(tmp, "cost"), 251)
-            bridge = ceiling = 0.0
-            for i in range(ROUNDS):
-                bridge = max(bridge, _px4_idle(px4, os.path.join(tmp, f"bridge{i}")))
-                ceiling = max(ceiling, _px4_ceiling(px4, os.path.join(tmp, f"ceiling{i}")))
-        yield Figure("real.px4.flight_rtf", flight, "x real time")
-        yield Figure("real.px4.bridge_rtf", bridge, "x real time")
-        yield Figure("real.px4.ceiling_rtf", ceiling, "x real time")
-        yield Figure("real.px4.bridge_share", 100.0 * bridge / ceiling, "%")
+            idle = _alternate({
+                "bridge": lambda d: _px4_idle(px4, d, "struct"),
+                "bridge_old": lambda d: _px4_idle(px4, d, "pymavlink"),
+                "ceiling": lambda d: _px4_idle(px4, d, "trivial"),
+                "ceiling_nolog_stock_mavlink": lambda d: _px4_idle(px4, d, "trivial", mavlink="stock"),
+                "ceiling_stock": lambda d: _px4_idle(px4, d, "trivial", mavlink="stock", native_logs=True)}, tmp)
+        yield from _family_figures(Figure, "px4", flight, flight_stock, idle,
+                                   ("ceiling_nolog_stock_mavlink", "ceiling_stock"), "step")
         yield Figure("real.px4.start_to_armed_s", start, "s")
         yield Figure("real.px4.disarm_to_exit_s", stop, "s")
     if ac and px4:
@@ -357,3 +413,28 @@ def real_autopilots() -> Iterator["Figure"]:
                 yield Figure(f"real.campaign.workers{workers}.evaluations_per_min", real, "eval/min")
                 yield Figure(f"builtin.campaign.workers{workers}.evaluations_per_min", builtin, "eval/min")
                 yield Figure(f"real.campaign.workers{workers}.builtin_ratio", builtin / real, "x")
+
+
+def _family_figures(Figure, family: str, flight: float, flight_stock: float, idle: dict[str, Idle],
+                    stock_kinds: tuple[str, ...], step: str) -> Iterator:
+    """The figures of one family: flights, ceilings (lean and stock), bridge new and old, shares, CPU."""
+    p = f"real.{family}."
+    yield Figure(p + "flight_rtf", flight, "x real time")
+    yield Figure(p + "flight_rtf_stock", flight_stock, "x real time")
+    yield Figure(p + "flight_ratio", flight / flight_stock, "x (lean / stock)")
+    ceiling = idle["ceiling"]
+    yield Figure(p + "ceiling_rtf", ceiling.rtf, "x real time")
+    for kind in stock_kinds:
+        yield Figure(p + kind.replace("ceiling", "ceiling_rtf"), idle[kind].rtf, "x real time")
+    yield Figure(p + "ceiling_ratio", ceiling.rtf / idle[stock_kinds[-1]].rtf, "x (lean / stock)")
+    yield Figure(p + "autopilot_cpu_ms", 1e3 * ceiling.autopilot_cpu_s, "ms CPU per simulated s")
+    for kind in stock_kinds:
+        yield Figure(p + kind.replace("ceiling", "autopilot_cpu_ms"), 1e3 * idle[kind].autopilot_cpu_s,
+                     "ms CPU per simulated s")
+    for kind, suffix in (("bridge", ""), ("bridge_old", "_old")):
+        yield Figure(p + "bridge_rtf" + suffix, idle[kind].rtf, "x real time")
+    for kind, suffix in (("bridge", ""), ("bridge_old", "_old")):
+        yield Figure(p + "bridge_share" + suffix, 100.0 * idle[kind].rtf / ceiling.rtf, "% of ceiling_rtf")
+    for kind, suffix in (("bridge", ""), ("bridge_old", "_old")):
+        yield Figure(p + "bridge_cpu_us" + suffix, idle[kind].responder_cpu_us, f"us CPU per {step}")
+    yield Figure(p + "trivial_cpu_us", ceiling.responder_cpu_us, f"us CPU per {step}")
