@@ -158,6 +158,7 @@ class EnergyIntegrator:
         self._seqs: list[int] = []
         self._open = 0  # energy units of the piece still open
         self._pending: deque[tuple[int, int]] = deque()  # (seq, unwrapped us) marks ahead of _t_last
+        self._origin_raw: int | None = None  # the flight window's start (open_at), mod 2**32
         self._active_us = 0
         self.samples = 0
         self.duplicates = 0
@@ -172,6 +173,8 @@ class EnergyIntegrator:
         raw = int(time_usec) % _WRAP
         if self._raw_last is None:
             self._raw_last, self._t_first, self._t_last = raw, raw, raw
+            if self._origin_raw is not None and (lead := (raw - self._origin_raw) % _WRAP) < _HALF:
+                self._t_first = raw - lead
             self._units_last = self._peak_units = units
             self.samples = 1
             return True
@@ -193,6 +196,16 @@ class EnergyIntegrator:
         self._peak_units = max(self._peak_units, units)
         self.samples += 1
         return True
+
+    def open_at(self, time_usec: int) -> None:
+        """The flight window opens at `time_usec` (same clock as the samples): the duration counts from there.
+
+        Whether a sample falls exactly on the opening (a frozen idle clock streams the opening
+        time) or one step later depends on wall-clock timing; counting from the opening makes the
+        duration the same either way. Energy is integrated from the first sample only.
+        """
+        if self._raw_last is None:
+            self._origin_raw = int(time_usec) % _WRAP
 
     def _integrate_to(self, t_new: int) -> None:
         """Add the held current from the last sample to `t_new`, splitting at pending item marks."""

@@ -435,6 +435,7 @@ class GroundStation:
         if self.arming and not self.recording and self.end_sim_s is None:
             self.recording = True
             self.start_sim_s = self.view.sim_s
+            self.energy.open_at(round(self.view.sim_s * 1e6))
 
     def sleep_until(self, sim_s: float) -> None:
         """Through a clock gate: let the vehicle run until its clock reaches sim_s (no-op otherwise)."""

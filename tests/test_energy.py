@@ -183,3 +183,25 @@ def test_distance_flown():
     assert distance_flown(np.zeros((5, 3))) == 0.0
     with pytest.raises(ValueError):
         distance_flown([(0, 0), (1, 1)])
+
+
+def test_duration_counts_from_the_window_opening_whether_or_not_a_sample_falls_on_it():
+    """open_at(t): a sample at t or none until t + dt give the same duration; energy is from samples only."""
+    on_time = EnergyIntegrator()
+    on_time.open_at(5 * S)
+    on_time.add(5 * S, [1000] * 4)             # armed at rest, seen on the opening
+    feed_constant(on_time, 1500, 10.0, 400.0, t0=5 * S + 2500)
+    late = EnergyIntegrator()
+    late.open_at(5 * S)
+    feed_constant(late, 1500, 10.0, 400.0, t0=5 * S + 2500)   # the first sample one step later
+    a, b = on_time.summary(), late.summary()
+    assert a.duration_s == b.duration_s == pytest.approx(10.0025)
+    assert a.consumed_mah == b.consumed_mah
+    wrapped = EnergyIntegrator()                # across the uint32 wrap of time_usec
+    wrapped.open_at((1 << 32) - 1000)
+    feed_constant(wrapped, 1500, 1.0, 400.0, t0=(1 << 32) + 1500)
+    assert wrapped.summary().duration_s == pytest.approx(1.0025)
+    after = EnergyIntegrator()                  # an opening after the first sample changes nothing
+    feed_constant(after, 1500, 1.0, 400.0)
+    after.open_at(0)
+    assert after.summary().duration_s == pytest.approx(1.0)
