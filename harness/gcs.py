@@ -400,7 +400,7 @@ class GroundStation:
         if result != mavlink.MAV_RESULT_ACCEPTED:
             raise FlightError(Status.REJECTED, f"mode {name} refused (MAV_RESULT {result}): {self._last_text()}")
         if not self.clock.gated:
-            self.wait_for(lambda: self.view.mode == name, timeout_s, f"mode {name}")
+            self._wait_heartbeat(lambda: self.view.mode == name, timeout_s, f"mode {name}")
 
     def _until_accepted(self, what: str, cmd: int, params: Sequence[float], budget_s: float) -> None:
         """Send a command until it is accepted, RETRY_EVERY_S apart, for budget_s on the protocol clock.
@@ -428,7 +428,17 @@ class GroundStation:
         self._until_accepted("arming", mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (1,), budget_s)
         self._open_window()
         if not self.clock.gated:
-            self.wait_for(lambda: self.view.armed, 5.0, "the armed flag in HEARTBEAT")
+            self._wait_heartbeat(lambda: self.view.armed, 5.0, "the armed flag in HEARTBEAT")
+
+    def _wait_heartbeat(self, cond: Callable[[], bool], timeout_s: float, what: str) -> None:
+        """Wait until a HEARTBEAT shows cond(), asking for one at once (MAV_CMD_REQUEST_MESSAGE 0).
+
+        Without it the wait is up to a second of the 1 Hz HEARTBEAT on the wall clock, per step; a
+        HEARTBEAT sent on request changes nothing in the vehicle, so the flight is the same.
+        """
+        if not cond():
+            self._send_command(mavlink.MAV_CMD_REQUEST_MESSAGE, (0,))
+        self.wait_for(cond, timeout_s, what)
 
     def _open_window(self) -> None:
         """The flight (energy, trace, flight time) starts now, if start_mission began it and it is not open."""
