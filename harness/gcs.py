@@ -143,6 +143,7 @@ class GroundStation:
         self.end_sim_s: float | None = None   # the vehicle clock at the disarm that ended the flight
         self._servo_wrap = 0
         self._servo_last = -1
+        self._window_us = -1                  # the flight window's opening on the servo clock (us)
         self._sent_at_step = 0
         self._acks: list = []
         self._params: dict[str, float] = {}
@@ -209,7 +210,9 @@ class GroundStation:
             self._servo_last = raw
             t_us = raw + self._servo_wrap
             self._advance(t_us / 1e6, now)
-            if self.recording:
+            if self.recording and t_us > self._window_us:
+                # samples from the window's opening on: one stamped with the opening itself (a frozen
+                # idle clock streams it until the flight starts) may or may not arrive, by wall timing
                 pwms = (m.servo1_raw, m.servo2_raw, m.servo3_raw, m.servo4_raw, m.servo5_raw, m.servo6_raw,
                         m.servo7_raw, m.servo8_raw)
                 if max(pwms[:4]) > POWERED_PWM:
@@ -445,7 +448,8 @@ class GroundStation:
         if self.arming and not self.recording and self.end_sim_s is None:
             self.recording = True
             self.start_sim_s = self.view.sim_s
-            self.energy.open_at(round(self.view.sim_s * 1e6))
+            self._window_us = round(self.view.sim_s * 1e6)
+            self.energy.open_at(self._window_us)
 
     def sleep_until(self, sim_s: float) -> None:
         """Through a clock gate: let the vehicle run until its clock reaches sim_s (no-op otherwise)."""
