@@ -182,12 +182,12 @@ class _CampaignLock:
         self._f.close()
 
 
-def setup_of(scenario, native_logs: bool = False):
-    """The FlightSetup of a campaign's scenario (harness.executor), with or without native logs."""
+def setup_of(scenario, native_logs: bool = False, warm: bool = True):
+    """The FlightSetup of a campaign's scenario (harness.executor), with or without native logs and warm pool."""
     from dataclasses import replace
 
     from harness.executor import FlightSetup
-    return replace(FlightSetup.from_scenario(scenario), native_logs=native_logs)
+    return replace(FlightSetup.from_scenario(scenario), native_logs=native_logs, warm=warm)
 
 
 def run_campaign(scenario, algorithm: str, iterations: int | None, seed: int, db: str | os.PathLike[str], *,
@@ -198,7 +198,8 @@ def run_campaign(scenario, algorithm: str, iterations: int | None, seed: int, db
                  progress: Callable[[Progress], None] | None = None,
                  warn: Callable[[str], None] | None = None,
                  on_evaluation: Callable[[int, Evaluation], None] | None = None,
-                 native_logs: bool = False, instances_per_worker: int | None = None) -> CampaignSummary:
+                 native_logs: bool = False, instances_per_worker: int | None = None,
+                 warm: bool = True) -> CampaignSummary:
     """Create (or, with resume, continue) a campaign and run it to `iterations` stored evaluations.
 
     `native_logs`: keep the autopilots' own logs (PX4 ULog, ArduCopter DataFlash) of every run (off
@@ -213,6 +214,8 @@ def run_campaign(scenario, algorithm: str, iterations: int | None, seed: int, db
     too), in index order: the Rerun search view (harness.viz.open_search_viz) hooks in here.
     `instances_per_worker`: SITL instance numbers each local worker takes from `instance_base`
     (default harness.executor.INSTANCES_PER_WORKER, 40).
+    `warm`: each worker forks the built-ins' processes (and the bridges) from its warm pool
+    (harness/warm.py; the same results, bit for bit, as fresh processes); False: fresh ones.
     Raises InputError for bad input (before anything is stored or flown).
     """
     from harness import search
@@ -240,12 +243,13 @@ def run_campaign(scenario, algorithm: str, iterations: int | None, seed: int, db
             if executor_kind == "ray":          # issue 8: harness/executor_ray.py; joins the cluster here
                 from harness.executor_ray import RayExecutor
 
-                executor = RayExecutor(ray_address, workers, setup_of(scenario, native_logs),
+                executor = RayExecutor(ray_address, workers, setup_of(scenario, native_logs, warm),
                                        instance_base=instance_base, **dict(ray_options or {}))
             else:
                 from harness.executor import INSTANCES_PER_WORKER
 
-                executor = LocalExecutor(workers or 1, setup_of(scenario, native_logs), instance_base=instance_base,
+                executor = LocalExecutor(workers or 1, setup_of(scenario, native_logs, warm),
+                                         instance_base=instance_base,
                                          per_worker=instances_per_worker or INSTANCES_PER_WORKER)
         except InputError:                      # names its own flag (--ray-address, ...)
             raise
@@ -478,6 +482,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--viz", nargs="+", metavar=("MODE", "FILE"),          # harness/viz: the Rerun search view
                    help="Rerun view of the search (Diff per evaluation, best so far, each evaluation's paths): "
                         "live | serve [KEEP_S] | save FILE.rrd")
+    p.add_argument("--warm", action=argparse.BooleanOptionalAction, default=True,
+                   help="fork the built-ins' SITL and bridge processes from a warm pool per worker instead of "
+                        "starting fresh interpreters (same results; default: on)")
     p.add_argument("--native-logs", action="store_true",
                    help="keep the autopilots' own logs (PX4 ULog, ArduCopter DataFlash .BIN) of every run; "
                         "confirmation re-flights always keep theirs")
@@ -649,7 +656,8 @@ def cli_main(args: argparse.Namespace) -> int:
                                resume=args.resume,
                                name=args.name, params=params, instance_base=args.instance_base, progress=live,
                                on_evaluation=viz.evaluation if viz else None,
-                               native_logs=getattr(args, "native_logs", False), instances_per_worker=per_worker)
+                               native_logs=getattr(args, "native_logs", False), instances_per_worker=per_worker,
+                               warm=getattr(args, "warm", True))
     except KeyboardInterrupt:
         live.end()
         print("cpsdiff search: interrupted; every finished evaluation is stored (continue with --resume)",

@@ -62,6 +62,7 @@ class FlightSetup:
     seed: int = 0
     speedup: float = 0.0
     native_logs: bool = False  # the autopilots' own logs for every run (off in campaigns: 27 MB a PX4 flight)
+    warm: bool = True          # workers fork the built-ins' processes from a warm pool (harness/warm.py)
 
     @classmethod
     def from_scenario(cls, scenario, seed: int | None = None) -> "FlightSetup":
@@ -81,12 +82,15 @@ class FlightSetup:
                           fence=self.fence.to_watchdog(), seed=self.seed, speedup=self.speedup,
                           native_logs=self.native_logs)
 
-    def fly(self, job: Job, pool: InstancePool | None = None) -> Evaluation:
-        """Fly the job's input on both controllers (real SITL processes) and return the evaluation."""
+    def fly(self, job: Job, pool: InstancePool | None = None, warm=None) -> Evaluation:
+        """Fly the job's input on both controllers (real SITL processes) and return the evaluation.
+
+        `warm`: the worker's harness.warm.WarmPool (used only if self.warm), else fresh processes.
+        """
         from harness.run import fly_pair
 
         ev, _fa, _fb = fly_pair(job.input, self.home, self.spec_a, self.spec_b, self.run_options(job.input),
-                                job.log_dir, pool=pool)
+                                job.log_dir, pool=pool, warm=warm if self.warm else None)
         return ev
 
 
@@ -135,6 +139,7 @@ class SerialExecutor(Executor):
 
 # -- the local process pool ----------------------------------------------------------------------
 _POOL: InstancePool | None = None
+_WARM = None                 # this worker's harness.warm.WarmPool, made at its first warm job
 _IN_TASK = False
 
 
@@ -199,11 +204,14 @@ def _worker_init(slots, instance_base: int, per_worker: int, parent: int) -> Non
 
 
 def _worker_fly(setup: FlightSetup, job: Job) -> Evaluation:
-    global _IN_TASK
+    global _IN_TASK, _WARM
     t0 = time.monotonic()
     _IN_TASK = True
     try:
-        return setup.fly(job, _POOL)
+        if setup.warm and _WARM is None:
+            from harness.warm import WarmPool
+            _WARM = WarmPool()
+        return setup.fly(job, _POOL, _WARM)
     except KeyboardInterrupt:
         # SIGTERM (the campaign stopping us, or our parent died): the flight has unwound and stopped
         # its processes (anything left is killed); there is nobody to report to, so end this worker.

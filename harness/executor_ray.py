@@ -235,9 +235,15 @@ def _probe() -> dict:
 
 
 # -- the task ------------------------------------------------------------------------------------
+_WARM: dict = {}      # the Ray worker process's harness.warm.WarmPool (it lives as long as the process)
+
+
 def fly_job(setup: FlightSetup, job: Job, pool: InstancePool) -> Evaluation:
-    """What a task does by default: fly the job's pair with this node's instances."""
-    return setup.fly(job, pool)
+    """What a task does by default: fly the job's pair with this node's instances (warm, unless setup says not)."""
+    if setup.warm and "pool" not in _WARM:
+        from harness.warm import WarmPool
+        _WARM["pool"] = WarmPool()
+    return setup.fly(job, pool, _WARM.get("pool"))
 
 
 @dataclass(frozen=True)

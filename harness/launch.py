@@ -352,6 +352,7 @@ class Launched:
     stale: list[str] = field(default_factory=list)
     settle_s: float = 0.0      # through the gate, the flight starts at this vehicle time at the earliest
     lock: int | None = None    # the fd holding this instance's lock (lock_instance), closed by stop()
+    warm: bool = False         # a process was forked by a warm pool (harness/warm.py), not started fresh
 
     def dead(self) -> str | None:
         """Why the controller is no longer running (a process exited), or None."""
@@ -719,24 +720,40 @@ def prepare_px4(spec: ControllerSpec, instance: int, gcs_port: int, workdir: str
 
 
 def launch(spec: ControllerSpec, instance: int, gcs_port: int, seed: int, home: Home, wind: Wind | None,
-           log_dir: str, speedup: float = 0.0, native_logs: bool = True) -> Launched:
+           log_dir: str, speedup: float = 0.0, native_logs: bool = True, warm=None) -> Launched:
     """Start the processes of a controller; they send MAVLink to 127.0.0.1:gcs_port.
 
     The physics bridge (when there is one) starts first; the autopilot comes first in `procs`, so
     it is signalled first when the run ends (ArduCopter only obeys SIGTERM while physics answers).
+    `warm` (a harness.warm.WarmPool) forks the built-in SITL and bridge processes from its warm
+    server instead of starting fresh interpreters; real binaries always start fresh.
     """
     lock = lock_instance(instance)
     if lock is None:
         raise InstanceBusy(f"SITL instance {instance} is held by another run on this machine")
+    launched = Launched([], [], log_dir, lock=lock)
+
+    def start(cmd: list[str], name: str, cwd: str | None = None, env: dict[str, str] | None = None,
+              death_signal: str = "KILL"):
+        if warm is not None and env is None:
+            try:
+                proc = warm.spawn(cmd, log_dir, name, cwd=cwd)
+            except RuntimeError:             # harness.warm.WarmUnavailable: this one starts fresh
+                proc = None
+            if proc is not None:
+                launched.warm = True
+                return proc
+        return _start(cmd, log_dir, name, cwd=cwd, env=env, death_signal=death_signal)
+
     if spec.kind == "builtin" and spec.physics == "inprocess":
         cmd = builtin_command(spec, instance, gcs_port, seed, home, wind, speedup)
         try:
-            proc = _start(cmd, log_dir, "sitl")
+            proc = start(cmd, "sitl")
         except BaseException:
             os.close(lock)
             raise
-        return Launched([proc], [f"{spec.target} SITL"], log_dir, lock=lock)
-    launched = Launched([], [], log_dir, lock=lock)
+        launched.procs, launched.names = [proc], [f"{spec.target} SITL"]
+        return launched
     default_settle = {"arducopter": ARDUCOPTER_SETTLE_S, "px4": PX4_SETTLE_S}.get(spec.kind, 0.0)
     launched.settle_s = float(spec.option("settle", str(default_settle)))
     piped = spec.kind == "arducopter" and spec.option("pipeline", "0") not in ("0", "", "false", "no")
@@ -757,9 +774,9 @@ def launch(spec: ControllerSpec, instance: int, gcs_port: int, seed: int, home: 
 
     try:
         if spec.kind == "builtin":
-            started(_start(bridge_command(spec.physics, instance, home, wind, rate_hz=400.0, seed=seed, gate=gate),
-                           log_dir, "physics", death_signal="TERM"), "physics bridge", False)
-            started(_start(builtin_command(spec, instance, gcs_port, seed, home, wind, speedup), log_dir, "sitl"),
+            started(start(bridge_command(spec.physics, instance, home, wind, rate_hz=400.0, seed=seed, gate=gate),
+                          "physics", death_signal="TERM"), "physics bridge", False)
+            started(start(builtin_command(spec, instance, gcs_port, seed, home, wind, speedup), "sitl"),
                     f"{spec.target} SITL ({spec.physics})", True)
         elif spec.kind == "arducopter":
             if not 0 <= instance <= ARDUCOPTER_MAX_INSTANCE:
@@ -767,9 +784,9 @@ def launch(spec: ControllerSpec, instance: int, gcs_port: int, seed: int, home: 
                 raise InputError(f"{spec.label}: ArduCopter SITL instances are 0..{ARDUCOPTER_MAX_INSTANCE}, "
                                  f"got {instance} (use an InstancePool below 256)")
             workdir = _fresh_dir(os.path.join(log_dir, "arducopter"))
-            started(_start(bridge_command("ardupilot-json", instance, home, wind, rate_hz=arducopter_rate(spec),
-                                          seed=seed, pipeline=piped, gate=gate, json_numbers="float32"),
-                           log_dir, "physics", death_signal="TERM"), "physics bridge", False)
+            started(start(bridge_command("ardupilot-json", instance, home, wind, rate_hz=arducopter_rate(spec),
+                                         seed=seed, pipeline=piped, gate=gate, json_numbers="float32"),
+                          "physics", death_signal="TERM"), "physics bridge", False)
             started(_start(arducopter_command(spec, instance, gcs_port, home, workdir, speedup, native_logs),
                            log_dir, "arducopter", cwd=workdir), "arducopter SITL", True)
         else:
@@ -778,8 +795,8 @@ def launch(spec: ControllerSpec, instance: int, gcs_port: int, seed: int, home: 
             sock = px4_socket(instance)
             remove_stale_socket(sock)              # a SIGKILLed PX4 of an earlier run leaves it behind
             launched.stale.append(sock)
-            started(_start(bridge_command("px4-hil", instance, home, wind, rate_hz=rate, seed=seed, gate=gate)
-                           + ["--stale", sock], log_dir, "physics", death_signal="TERM"), "physics bridge", False)
+            started(start(bridge_command("px4-hil", instance, home, wind, rate_hz=rate, seed=seed, gate=gate)
+                          + ["--stale", sock], "physics", death_signal="TERM"), "physics bridge", False)
             cmd, env = prepare_px4(spec, instance, gcs_port, workdir, native_logs)
             from harness.px4_events import EventCatalog
             launched.events = EventCatalog.for_px4_build(px4_build(spec.target)[0])

@@ -42,6 +42,7 @@ class Flight:
 
     result: RunResult
     trace: Trace
+    warm_lost: bool = False      # its processes were forked by a warm pool whose server has died since
 
 
 START_ATTEMPTS = 3       # a controller that cannot start (a port taken meanwhile) is tried on this many instances
@@ -79,17 +80,25 @@ def startup_failure(launched: Launched) -> tuple[Status, str] | None:
 
 
 def fly_one(spec: ControllerSpec, inp: Input, home: Home, opts: RunOptions, log_dir: str, instance: int,
-            stop: threading.Event | None = None, listener=None, via=None, pool: InstancePool | None = None) -> Flight:
+            stop: threading.Event | None = None, listener=None, via=None, pool: InstancePool | None = None,
+            warm=None) -> Flight:
     """Launch one controller, fly the input on it, and end its processes whatever happens.
 
     `via` maps the ground station's port to the one the vehicle is told to send to (a relay in tests).
     If the controller cannot start because a port was taken meanwhile (another campaign on the same
     machine), it is started again on another instance from `pool` (START_ATTEMPTS in all); if it
     still cannot, the run is `error` with the reason, never the autopilot's `died`.
+    `warm` (harness.warm.WarmPool) forks the built-in processes warm; a run whose processes died
+    because the pool's server did (not the autopilot's doing) is flown again with fresh processes.
     """
     for attempt in range(START_ATTEMPTS):
         try:
-            return _fly_one(spec, inp, home, opts, log_dir, instance, stop, listener, via)
+            flight = _fly_one(spec, inp, home, opts, log_dir, instance, stop, listener, via, warm)
+            if warm is not None and flight.result.status is Status.DIED and flight.warm_lost \
+                    and not (stop is not None and stop.is_set()):
+                shutil.rmtree(log_dir, ignore_errors=True)
+                flight = _fly_one(spec, inp, home, opts, log_dir, instance, stop, listener, via, None)
+            return flight
         except StartFailure as exc:
             if pool is None or attempt == START_ATTEMPTS - 1:
                 reason = f"{exc} (after {attempt + 1} attempt{'s' if attempt else ''})"
@@ -102,7 +111,7 @@ def fly_one(spec: ControllerSpec, inp: Input, home: Home, opts: RunOptions, log_
 
 
 def _fly_one(spec: ControllerSpec, inp: Input, home: Home, opts: RunOptions, log_dir: str, instance: int,
-             stop: threading.Event | None, listener, via) -> Flight:
+             stop: threading.Event | None, listener, via, warm=None) -> Flight:
     stop = stop or threading.Event()
     os.makedirs(log_dir, exist_ok=True)
     t0 = time.monotonic()
@@ -116,7 +125,7 @@ def _fly_one(spec: ControllerSpec, inp: Input, home: Home, opts: RunOptions, log
         port = via(link.address[1]) if via else link.address[1]
         try:
             launched = launch(spec, instance, port, opts.seed, home, inp.wind, log_dir, opts.speedup,
-                              opts.native_logs)
+                              opts.native_logs, warm=warm)
         except InstanceBusy as exc:
             link.close()
             raise StartFailure(str(exc)) from None
@@ -175,7 +184,8 @@ def _fly_one(spec: ControllerSpec, inp: Input, home: Home, opts: RunOptions, log
             result.status, result.reason = Status.ERROR, "no SERVO_OUTPUT_RAW samples during the flight"
     result.native_logs = native_logs(log_dir)
     save_trace(os.path.join(log_dir, "trace.npz"), trace)
-    return Flight(result, trace)
+    lost = launched is not None and launched.warm and warm is not None and not warm.alive
+    return Flight(result, trace, warm_lost=lost)
 
 
 NATIVE_LOG_SUFFIXES = (".ulg", ".BIN", ".bin")
@@ -192,8 +202,8 @@ def native_logs(log_dir: str) -> list[str]:
 
 
 def fly_pair(inp: Input, home: Home, a: ControllerSpec, b: ControllerSpec, opts: RunOptions, log_dir: str,
-             pool: InstancePool | None = None, listeners=(None, None)) -> tuple[Evaluation, Flight, Flight]:
-    """Fly the same input on both controllers at the same time; Diff only if both are OK."""
+             pool: InstancePool | None = None, listeners=(None, None), warm=None) -> tuple[Evaluation, Flight, Flight]:
+    """Fly the same input on both controllers at the same time; Diff only if both are OK (`warm`: see fly_one)."""
     pool = pool or InstancePool()
     stop = threading.Event()
     flights: dict[str, Flight] = {}
@@ -205,7 +215,7 @@ def fly_pair(inp: Input, home: Home, a: ControllerSpec, b: ControllerSpec, opts:
     def worker(side: str, spec: ControllerSpec, instance: int, listener) -> None:
         try:
             flights[side] = fly_one(spec, inp, home, opts, os.path.join(log_dir, side), instance, stop, listener,
-                                    pool=pool)
+                                    pool=pool, warm=warm)
         finally:
             done[side].set()
 
