@@ -14,6 +14,7 @@ GROUPS: dict[str, str] = {
     "sitl": "harness.bench_flight:sitl",
     "pair": "harness.bench_flight:pair",
     "campaign": "harness.bench_flight:campaign",
+    "scaling": "harness.bench_scaling:scaling",         # the campaign's own cost at 10, 100, 1000 evaluations
     "ray": "harness.bench_ray:ray",
     "viz": "harness.viz_bench:viz",
     "real": "aircraft.links.bench:real_autopilots",     # where the real binaries are (../shared/autopilots or env)
