@@ -2,7 +2,7 @@
 
 This module also holds the limits of those values and of the seed and pacing every process takes,
 in one place: `cpsdiff sitl` and `cpsdiff physics` (argparse types below), `cpsdiff fly` and
-`cpsdiff search` (harness/fly.py, harness/campaign.py) and the scenario's search space
+`cpsdiff search` (harness/flying/fly.py, harness/campaigns/campaign.py) and the scenario's search space
 (harness/config.py) all check against the same `*_problem` functions, so a value one accepts the
 others accept too (the harness passes a scenario's wind on to `python -m sitl --wind`).
 """

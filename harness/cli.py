@@ -36,7 +36,7 @@ def _checked(run: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Nam
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from harness import bench
+    from harness.benchmarks import registry as bench
 
     unknown = [n for n in (args.only or []) if n not in bench.GROUPS]
     if unknown:
@@ -71,7 +71,7 @@ def _add_physics(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_fly(sub: argparse._SubParsersAction) -> None:
-    from harness import fly
+    from harness.flying import fly
 
     p = sub.add_parser("fly", help="fly one mission on both controllers and compare their energy")
     fly.add_arguments(p)
@@ -79,7 +79,7 @@ def _add_fly(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_search(sub: argparse._SubParsersAction) -> None:
-    from harness import campaign
+    from harness.campaigns import campaign
 
     p = sub.add_parser("search", help="run (or --resume) a search campaign for the largest energy difference")
     campaign.add_arguments(p)
@@ -87,7 +87,7 @@ def _add_search(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_report(sub: argparse._SubParsersAction) -> None:
-    from harness import report
+    from harness.analysis import report
 
     p = sub.add_parser("report", help="figures (PNG), report.md / report.html and the best mission files "
                                       "from one or more results stores")
@@ -96,7 +96,7 @@ def _add_report(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_confirm(sub: argparse._SubParsersAction) -> None:
-    from harness import confirm
+    from harness.campaigns import confirm
 
     p = sub.add_parser("confirm", help="fly a campaign's best inputs again and store each one's Diff spread")
     confirm.add_arguments(p)
@@ -104,7 +104,7 @@ def _add_confirm(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_minimize(sub: argparse._SubParsersAction) -> None:
-    from harness import minimize
+    from harness.campaigns import minimize
 
     p = sub.add_parser("minimize", help="delta-debug a finding to the smallest TAKEOFF ... LAND sub-mission "
                                         "that keeps a share of its Diff")
@@ -113,7 +113,7 @@ def _add_minimize(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_fidelity(sub: argparse._SubParsersAction) -> None:
-    from harness import fidelity
+    from harness.campaigns import fidelity
 
     p = sub.add_parser("fidelity", help="fly the same inputs on the built-in pair and on the real autopilots and "
                                         "measure how far apart they are (energy, flight time, phases, Diff ranks)")
@@ -122,7 +122,7 @@ def _add_fidelity(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_promote(sub: argparse._SubParsersAction) -> None:
-    from harness import promote
+    from harness.campaigns import promote
 
     p = sub.add_parser("promote", help="fly a campaign's best findings on another pair (the real autopilots) "
                                        "and store each one's Diff there (multi-fidelity search)")

@@ -23,12 +23,12 @@ import yaml
 
 from aircraft.cli_args import MAX_GUST_S, MAX_GUST_START_S, MAX_WIND_MPS, home_problem, seed_problem, shown
 from aircraft.geo import Home, geodetic_from_ned
-from harness.energy import EnergyModel
+from harness.station.energy import EnergyModel
 from harness.errors import InputError, parse_failure
 from harness.model import Command, Mission, MissionItem
 
 if typing.TYPE_CHECKING:  # heavy run-time modules, imported only where converted
-    from harness import watchdog
+    from harness.flying import watchdog
 
 PAPER_HOME = Home(40.4222, -86.9322, 180.0)  # the paper's site (Purdue), inside its fence
 
@@ -104,7 +104,7 @@ class Controllers:
     b: str = "builtin:px4"
 
     def __post_init__(self) -> None:
-        from harness.launch import parse_spec  # the launcher owns the SPEC grammar
+        from harness.flying.launch import parse_spec  # the launcher owns the SPEC grammar
 
         for name in ("a", "b"):
             try:
@@ -115,7 +115,7 @@ class Controllers:
 
 @dataclass(frozen=True)
 class Budgets:
-    """Limits of one run and the watchdog thresholds (see harness/watchdog.py)."""
+    """Limits of one run and the watchdog thresholds (see harness/flying/watchdog.py)."""
 
     sim_time_s: float | Literal["auto"] = "auto"
     wall_time_s: float = 300.0
@@ -144,7 +144,7 @@ class Budgets:
         """The simulation-time budget (s) for a mission: the fixed value, or derived when "auto"."""
         if self.sim_time_s != "auto":
             return float(self.sim_time_s)
-        from harness.watchdog import derive_sim_budget
+        from harness.flying.watchdog import derive_sim_budget
 
         return derive_sim_budget(mission.items, home, cruise_mps=self.auto_cruise_mps,
                                  vertical_mps=self.auto_vertical_mps, slack=self.auto_slack,
@@ -152,7 +152,7 @@ class Budgets:
 
     def to_watchdog(self, mission: Mission, home: Home) -> "watchdog.Budgets":
         """The run-time Budgets for flying `mission`, with the simulation-time budget resolved."""
-        from harness.watchdog import Budgets as RunBudgets
+        from harness.flying.watchdog import Budgets as RunBudgets
 
         return RunBudgets(sim_time_s=self.sim_time_for(mission, home), wall_time_s=self.wall_time_s,
                           setup_s=self.setup_s, stall_s=self.stall_s, tilt_max_deg=self.tilt_max_deg,
@@ -214,7 +214,7 @@ class Fence:
         """The run-time Fence (None unless all three ranges are given)."""
         if not self.complete:
             return None
-        from harness.watchdog import Fence as RunFence
+        from harness.flying.watchdog import Fence as RunFence
 
         assert self.lat_deg and self.lon_deg and self.alt_m
         return RunFence(self.lat_deg.as_tuple(), self.lon_deg.as_tuple(), self.alt_m.as_tuple())
@@ -324,7 +324,7 @@ def build_mission(home: Home, steps: typing.Sequence[Step], name: str = "") -> M
 
 # -- the mission rule ----------------------------------------------------------------------------
 # One rule for every mission that comes in from outside: a scenario's named missions (checked when
-# the scenario loads) and mission files (harness/missionfile.py, `cpsdiff fly --mission-file`).
+# the scenario loads) and mission files (harness/station/missionfile.py, `cpsdiff fly --mission-file`).
 MAX_ITEMS = 700          # the most items the built-in autopilots hold (sitl/mission_protocol.py MAX_ITEMS)
 MAX_HOLD_S = 3600.0      # WAYPOINT hold and LOITER_TIME time, as the search's space.delay_s
 MAX_ALT_M = 1000.0       # altitude above home when no fence altitude range (fence.alt_m) limits it
@@ -621,7 +621,7 @@ class ConfirmParams:
 
 @dataclass(frozen=True)
 class PromoteParams:
-    """Promotion (multi-fidelity search, harness/promote.py): after the campaign, its top_k findings are
+    """Promotion (multi-fidelity search, harness/campaigns/promote.py): after the campaign, its top_k findings are
     flown `repeats` times on the pair (a, b), e.g. the real autopilots; off while a and b are empty."""
 
     a: str = ""
@@ -630,7 +630,7 @@ class PromoteParams:
     repeats: int = 3
 
     def __post_init__(self) -> None:
-        from harness.launch import parse_spec  # the launcher owns the SPEC grammar
+        from harness.flying.launch import parse_spec  # the launcher owns the SPEC grammar
 
         if bool(self.a.strip()) != bool(self.b.strip()):
             missing = "b" if self.a.strip() else "a"

@@ -11,7 +11,7 @@ import os
 import sqlite3
 from os import PathLike
 
-# The start of the RuntimeError harness/launch.py's InstancePool.take raises when every instance of
+# The start of the RuntimeError harness/flying/launch.py's InstancePool.take raises when every instance of
 # its range has a port in use (matched until it raises NoFreeInstance).
 NO_FREE_INSTANCE = "no free SITL instance"
 _DISK_FULL = {errno.ENOSPC, errno.EDQUOT}
@@ -46,7 +46,7 @@ def parse_failure(exc: ValueError) -> str:
 
 
 class NoFreeInstance(RuntimeError):
-    """Every SITL instance of a pool's range has a port in use (for harness/launch.py's InstancePool.take
+    """Every SITL instance of a pool's range has a port in use (for harness/flying/launch.py's InstancePool.take
     to raise instead of a bare RuntimeError; the command line reports either in one line)."""
 
 

@@ -9,7 +9,7 @@ from aircraft.geo import Home
 from aircraft.wind import Gust, Wind
 
 __all__ = ["Home", "Gust", "Wind", "Command", "MissionItem", "Mission", "Input", "Status",
-           "RunResult", "Evaluation", "energy_diff"]
+           "RunResult", "Evaluation", "energy_diff", "pair_status"]
 
 
 class Command(enum.IntEnum):
@@ -149,3 +149,10 @@ class Evaluation:
         if self.a.status is Status.OK and self.b.status is Status.OK:
             return energy_diff(self.a.consumed_mah, self.b.consumed_mah)
         return None
+
+
+def pair_status(ev: Evaluation) -> str:
+    """One word for a paired run: ok when both runs are ok, else the first failing side's status."""
+    if ev.a.status is Status.OK and ev.b.status is Status.OK:
+        return "ok"
+    return ev.a.status.value if ev.a.status is not Status.OK else ev.b.status.value

@@ -101,8 +101,8 @@ ENABLE_HINT = ("set CPSDIFF_ARDUCOPTER=/path/to/arducopter and CPSDIFF_PX4=/path
 
 
 def real_autopilot(kind: str) -> str | None:
-    """The real binary a test flies for `kind` ('arducopter' or 'px4'), or None (harness.launch.real_autopilot)."""
-    from harness.launch import real_autopilot as found
+    """The real binary a test flies for `kind` ('arducopter' or 'px4'), or None (harness.flying.launch.real_autopilot)."""
+    from harness.flying.launch import real_autopilot as found
     return found(kind)
 
 

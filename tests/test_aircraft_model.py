@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from aircraft.bench import BENCH_HOME, fly_altitude_hold, hover_throttle
+from harness.benchmarks.aircraft import BENCH_HOME, fly_altitude_hold, hover_throttle
 from aircraft.geo import Home
 from aircraft.vehicle import Vehicle
 from aircraft.wind import Gust, Wind, from_direction_to_ned

@@ -7,7 +7,7 @@ from types import SimpleNamespace
 
 import pytest
 
-from aircraft.bench import BENCH_HOME, fly_altitude_hold
+from harness.benchmarks.aircraft import BENCH_HOME, fly_altitude_hold
 from aircraft.sensors import (BaroSample, GpsSample, ImuSample, MagSample, Sensors, isa_altitude_m,
                               isa_pressure_hpa, isa_temperature_c)
 from aircraft.vehicle import Vehicle

@@ -32,7 +32,7 @@ from typing import Callable
 
 import pytest
 
-from harness.missionfile import plan_document
+from harness.station.missionfile import plan_document
 from harness.model import Command, Evaluation, Home, Mission, MissionItem, RunResult, Status
 from tests.support import sitl_processes
 
@@ -58,8 +58,8 @@ if _log:
                 f.write(f"{event} {os.getpid()} {args!r:.300}\\n")
     sys.addaudithook(_hook)
 if os.environ.get("CPSDIFF_TEST_PORTS_BUSY"):        # every SITL instance's ports "in use"
-    import harness.launch
-    harness.launch.instance_ports_free = lambda instance: False
+    import harness.flying.launch
+    harness.flying.launch.instance_ports_free = lambda instance: False
 '''
 
 
@@ -301,7 +301,7 @@ def test_bad_value_on_the_command_line_is_refused_before_anything_starts(tmp_pat
 
 
 def test_bad_seed_leaves_a_stored_campaign_as_it_was(tmp_path, probe):
-    from harness.store import Store
+    from harness.campaigns.store import Store
 
     work = tmp_path / "work"
     work.mkdir()
@@ -402,8 +402,9 @@ class FakeExecutor:
 @pytest.mark.parametrize("full", [OSError(errno.ENOSPC, "No space left on device"),
                                   sqlite3.OperationalError("database or disk is full")], ids=["ENOSPC", "SQLITE_FULL"])
 def test_a_full_disk_during_a_campaign_is_one_line_and_resume_goes_on(tmp_path, monkeypatch, capfd, full):
-    from harness import cli, executor
-    from harness.store import Store
+    from harness import cli
+    from harness.flying import executor
+    from harness.campaigns.store import Store
 
     db = tmp_path / "full.db"
     argv = ["search", "--scenario", PAPER, "--algorithm", "random", "--iterations", "5", "--seed", "2",

@@ -7,7 +7,7 @@
 * px4-hil: lockstep (one step per answered batch, however many answers), a new connection resets
   physics, strictly increasing HIL_SENSOR time, the start-up phase runs free until the first answer;
 * a silent autopilot: the bridge reports it, ends when told (SIGTERM, --silent-exit) and never
-  hangs; through harness.run.fly_one a frozen (SIGSTOP) built-in behind a bridge ends `stuck`;
+  hangs; through harness.flying.run.fly_one a frozen (SIGSTOP) built-in behind a bridge ends `stuck`;
 * must-show: the ArduCopter-like built-in flies Fig. 3's horizontal mission through ardupilot-json
   and the PX4-like through px4-hil, each within 2 % of its in-process-physics consumption.
 """
@@ -27,15 +27,15 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from aircraft import links
-from aircraft.bridge import BridgeOptions, Stopper
+from aircraft.physics import BridgeOptions, Stopper
 from aircraft.links.ardupilot_json import (JsonServer, decode_servo, encode_servo, encode_state, parse_reply,
                                            port_for as json_port)
 from aircraft.links.px4_hil import CLOCK_START_US, FIELDS_ALL, HilServer, port_for as hil_port
 from harness.config import load_scenario
-from harness.launch import InstancePool, parse_spec
+from harness.flying.launch import InstancePool, parse_spec
 from harness.model import Input, Status
-from harness.run import RunOptions, fly_one
-from harness.watchdog import Budgets
+from harness.flying.run import RunOptions, fly_one
+from harness.flying.watchdog import Budgets
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FIG3 = load_scenario(os.path.join(ROOT, "scenarios", "fig3.yaml"))

@@ -18,13 +18,13 @@ from pathlib import Path
 
 import pytest
 
-from harness import search
-from harness.campaign import run_campaign
+from harness.campaigns import search
+from harness.campaigns.campaign import run_campaign
 from harness.config import load_scenario
-from harness.executor import FlightSetup, LocalExecutor
+from harness.flying.executor import FlightSetup, LocalExecutor
 from harness.model import Status
-from harness.space import InputSpace
-from harness.store import Store
+from harness.campaigns.space import InputSpace
+from harness.campaigns.store import Store
 from tests.support import sitl_processes
 
 REPO = Path(__file__).resolve().parents[1]

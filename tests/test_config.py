@@ -9,7 +9,7 @@ import pytest
 from aircraft.geo import ned_from_geodetic
 from harness.config import (PAPER_HOME, FixedGrammar, Scenario, StateMachineGrammar, field_paths, hover_item,
                             load_scenario, load_scenario_text)
-from harness.energy import EnergyModel
+from harness.station.energy import EnergyModel
 from harness.errors import InputError
 from harness.model import Command, Mission, MissionItem
 
@@ -248,7 +248,7 @@ def test_altitude_ceiling_is_the_fence_when_it_has_one():
 ])
 def test_scenario_missions_and_mission_files_follow_one_rule(tmp_path, step, item, problem):
     """The same mission refused the same way as a scenario's YAML steps and as a mission file."""
-    from harness.missionfile import load_mission, save_mission
+    from harness.station.missionfile import load_mission, save_mission
     from harness.model import Home
 
     yaml_msg = bad(f"missions: {{m: [{{command: TAKEOFF, alt: 10}}, {step}, {{command: LAND}}]}}")

@@ -13,22 +13,22 @@ from pathlib import Path
 
 import pytest
 
-from harness import confirm
+from harness.campaigns import confirm
 from harness.cli import main
 from harness.config import load_scenario
-from harness.executor import FlightSetup, Job
-from harness.launch import InstancePool
-from harness.minimize import ddmin, minimize, rebuild, sub_mission
-from harness.missionfile import load_mission
+from harness.flying.executor import FlightSetup, Job
+from harness.flying.launch import InstancePool
+from harness.campaigns.minimize import ddmin, minimize, rebuild, sub_mission
+from harness.station.missionfile import load_mission
 from harness.model import Command, Home, Input, Mission, MissionItem
-from harness.store import Store
+from harness.campaigns.store import Store
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = load_scenario(REPO / "scenarios" / "paper.yaml")
 HOME = PAPER.home
 BASE = 420
 # The built-ins fly bit-identically, but the ground station ends a flight when it sees the vehicle
-# disarmed, checking every 50 ms of pumping (harness/gcs.py wait_for): now and then one more
+# disarmed, checking every 50 ms of pumping (harness/station/gcs.py wait_for): now and then one more
 # SERVO_OUTPUT_RAW sample after the disarm is integrated (about 0.02 mAh of ~500), which moves the
 # Diff by < 1e-4. In a 25-campaign study 3 of 109 findings re-flew with that jitter (<= 6.7e-5).
 JITTER = 2e-4

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from harness.energy import EnergyIntegrator, EnergyModel, distance_flown
+from harness.station.energy import EnergyIntegrator, EnergyModel, distance_flown
 
 S = 1_000_000  # us per second
 

@@ -10,10 +10,10 @@ import time
 import pytest
 
 from harness.config import load_scenario
-from harness.launch import InstancePool, parse_spec
+from harness.flying.launch import InstancePool, parse_spec
 from harness.model import Input, Mission, MissionItem, Status
-from harness.run import RunOptions, fly_one
-from harness.watchdog import Fence
+from harness.flying.run import RunOptions, fly_one
+from harness.flying.watchdog import Fence
 from tests.support import sitl_processes
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -27,9 +27,9 @@ import pytest
 
 from harness.config import load_scenario
 from harness.model import Command, Home, MissionItem
-from harness.phases import PHASES, plan, split
-from harness.stats import ErrorSummary, percentile, ranks, spearman
-from harness.store import Store
+from harness.analysis.phases import PHASES, plan, split
+from harness.analysis.stats import ErrorSummary, percentile, ranks, spearman
+from harness.campaigns.store import Store
 from tests.support import ENABLE_HINT, real_autopilot, real_processes, sitl_processes
 
 REPO = Path(__file__).resolve().parents[1]
@@ -204,7 +204,7 @@ def test_a_retuned_px4_like_shows_in_b_only_and_the_ranks_over_sampled_inputs(tm
                                   / sum(row["b"]["real_mah_mean"] for row in d["rows"]), abs=0.05)
     assert d["diff_n"] == 3 and -1.0 <= d["diff_spearman"] <= 1.0
     # the same inputs a random campaign with seed 1 flies first
-    from harness.space import InputSpace
+    from harness.campaigns.space import InputSpace
     paper = load_scenario(REPO / "scenarios" / "paper.yaml")
     space = InputSpace.from_scenario(paper)
     rng = np.random.default_rng(1)
@@ -278,7 +278,7 @@ def test_bad_input_is_one_line_naming_the_flag_or_field(tmp_path):
 
 
 def test_an_existing_store_gains_the_tables_and_keeps_its_data(tmp_path):
-    from harness import store as store_mod
+    from harness.campaigns import store as store_mod
 
     db = tmp_path / "old.db"
     con = sqlite3.connect(db)                         # a store as an earlier cpsdiff wrote it
@@ -338,7 +338,7 @@ def test_real_pair_two_paper_inputs_two_flights_each(tmp_path):
 
 
 def test_bench_best_real_diff_reached_by_a_time():
-    from harness.bench_fidelity import best_by
+    from harness.benchmarks.fidelity import best_by
 
     events = [(10.0, 0.20), (30.0, 0.50), (20.0, 0.30)]
     assert best_by(events, 5.0) is None

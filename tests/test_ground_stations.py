@@ -21,8 +21,8 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-from harness.launch import InstancePool  # noqa: E402
-from harness.link import free_udp_port  # noqa: E402
+from harness.flying.launch import InstancePool  # noqa: E402
+from harness.station.link import free_udp_port  # noqa: E402
 from sitl.ports import builtin_ports  # noqa: E402
 
 HOME = (40.4222, -86.9322, 180.0)

@@ -9,9 +9,9 @@ import sys
 from pymavlink import mavutil
 
 from harness.config import load_scenario
-from harness.launch import InstancePool, parse_spec
+from harness.flying.launch import InstancePool, parse_spec
 from harness.model import Input, Status
-from harness.run import RunOptions, fly_one
+from harness.flying.run import RunOptions, fly_one
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FIG3 = load_scenario(os.path.join(ROOT, "scenarios", "fig3.yaml"))

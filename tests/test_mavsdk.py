@@ -15,8 +15,8 @@ from mavsdk.plugins.action.action import Action  # noqa: E402
 from mavsdk.plugins.mission_raw.mission_raw import MissionItem, MissionRaw  # noqa: E402
 from mavsdk.plugins.telemetry.telemetry import Telemetry  # noqa: E402
 
-from harness.launch import InstancePool  # noqa: E402
-from harness.link import free_udp_port  # noqa: E402
+from harness.flying.launch import InstancePool  # noqa: E402
+from harness.station.link import free_udp_port  # noqa: E402
 
 HOME = (40.4222, -86.9322, 180.0)
 POOL = InstancePool(start=360, count=20)

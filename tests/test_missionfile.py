@@ -7,7 +7,7 @@ import math
 import pytest
 
 from harness.errors import InputError
-from harness.missionfile import load_mission, plan_document, save_mission, save_plan, save_waypoints
+from harness.station.missionfile import load_mission, plan_document, save_mission, save_plan, save_waypoints
 from harness.model import Command, Home, Mission, MissionItem
 
 HOME = Home(40.4222, -86.9322, 180.0)

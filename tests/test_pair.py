@@ -13,10 +13,10 @@ from dataclasses import replace
 import pytest
 
 from harness.config import load_scenario
-from harness.launch import InstancePool, parse_spec
+from harness.flying.launch import InstancePool, parse_spec
 from harness.model import Input, Mission, MissionItem, Status
-from harness.run import RunOptions, fly_one, fly_pair
-from harness.telemetry import load_trace
+from harness.flying.run import RunOptions, fly_one, fly_pair
+from harness.station.telemetry import load_trace
 from tests.support import LossyRelay, sitl_processes
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

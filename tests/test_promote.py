@@ -30,7 +30,7 @@ from pathlib import Path
 
 import pytest
 
-from harness.store import Store
+from harness.campaigns.store import Store
 from tests.support import ENABLE_HINT, real_autopilot, real_processes, sitl_processes
 
 REPO = Path(__file__).resolve().parents[1]

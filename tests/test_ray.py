@@ -31,12 +31,12 @@ import pytest
 
 ray = pytest.importorskip("ray")
 
-from harness.campaign import run_campaign  # noqa: E402
+from harness.campaigns.campaign import run_campaign  # noqa: E402
 from harness.config import load_scenario  # noqa: E402
-from harness.executor import FlightSetup, LocalExecutor  # noqa: E402
-from harness.executor_ray import (HOLDER_ENV, NodeInstancePool, RayExecutor, holder_tag,  # noqa: E402
+from harness.flying.executor import FlightSetup, LocalExecutor  # noqa: E402
+from harness.flying.executor_ray import (HOLDER_ENV, NodeInstancePool, RayExecutor, holder_tag,  # noqa: E402
                                   reap_orphans, tagged_processes)
-from harness.store import Store  # noqa: E402
+from harness.campaigns.store import Store  # noqa: E402
 from tests.support import sitl_processes
 
 REPO = Path(__file__).resolve().parents[1]
@@ -204,7 +204,7 @@ def test_instances_are_held_per_node_by_locks_that_die_with_their_holder(tmp_pat
     a.release()
     assert b.take() in ia                                   # released instances are free again
     b.release()
-    code = ("import sys, time; sys.path.insert(0, %r); from harness.executor_ray import NodeInstancePool; "
+    code = ("import sys, time; sys.path.insert(0, %r); from harness.flying.executor_ray import NodeInstancePool; "
             "p = NodeInstancePool(460, 461, %r); print(p.take(), p.take(), flush=True); time.sleep(60)"
             % (str(REPO), str(tmp_path)))
     holder = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE)
@@ -247,7 +247,7 @@ def test_reaper_kills_what_a_dead_holder_left_and_spares_the_living():
 
 
 def test_local_executor_and_cli_do_not_import_ray():
-    code = ("import sys; import harness.cli, harness.campaign; harness.cli.build_parser(); "
+    code = ("import sys; import harness.cli, harness.campaigns.campaign; harness.cli.build_parser(); "
             "assert 'ray' not in sys.modules, 'ray imported'")
     subprocess.run([sys.executable, "-c", code], cwd=REPO, check=True, timeout=60)
 

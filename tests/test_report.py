@@ -18,12 +18,12 @@ from pathlib import Path
 
 import pytest
 
-from harness import report
+from harness.analysis import report
 from harness.cli import main
 from harness.codec import input_to_dict
-from harness.missionfile import load_mission
+from harness.station.missionfile import load_mission
 from harness.model import Command, Evaluation, Input, Mission, MissionItem, RunResult, Status
-from harness.store import Store
+from harness.campaigns.store import Store
 
 REPO = Path(__file__).resolve().parents[1]
 CPSDIFF = [sys.executable, "-m", "harness.cli"]

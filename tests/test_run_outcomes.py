@@ -13,9 +13,9 @@ import socket
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from harness.config import load_scenario
-from harness.launch import BUILTIN_MAVLINK_BASE, STRIDE, InstancePool, parse_spec
+from harness.flying.launch import BUILTIN_MAVLINK_BASE, STRIDE, InstancePool, parse_spec
 from harness.model import Input, Mission, MissionItem, Status
-from harness.run import RunOptions, fly_one
+from harness.flying.run import RunOptions, fly_one
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SMOKE = load_scenario(os.path.join(ROOT, "scenarios", "smoke.yaml"))
@@ -100,7 +100,7 @@ def test_two_campaigns_at_once_on_the_same_instances_lose_nothing(tmp_path):
     import subprocess
     import sys
 
-    from harness.store import Store
+    from harness.campaigns.store import Store
 
     def start(name: str) -> subprocess.Popen:
         return subprocess.Popen([sys.executable, "-m", "harness.cli", "search", "--scenario", "scenarios/paper.yaml",

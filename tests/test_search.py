@@ -15,14 +15,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness import search
-from harness.campaign import Progress, parse_params, run_campaign
+from harness.campaigns import search
+from harness.campaigns.campaign import Progress, parse_params, run_campaign
 from harness.config import load_scenario
 from harness.errors import InputError
-from harness.executor import FlightSetup, Job, LocalExecutor, SerialExecutor
+from harness.flying.executor import FlightSetup, Job, LocalExecutor, SerialExecutor
 from harness.model import Evaluation, Input, Mission, RunResult, Status
-from harness.space import InputSpace
-from harness.store import Store
+from harness.campaigns.space import InputSpace
+from harness.campaigns.store import Store
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = load_scenario(REPO / "scenarios" / "paper.yaml")
@@ -203,7 +203,7 @@ def test_ar_picks_the_sharpest_candidate_when_w1_is_zero(seed):
 
 
 def test_ar_weights_trade_off_and_the_terms_are_normalised():
-    from harness.search.ar import ar_select, unit_scale
+    from harness.campaigns.search.ar import ar_select, unit_scale
 
     dist, sharp = np.array([0.1, 0.5, 0.3]), np.array([0.9, 0.2, 0.95])
     assert ar_select(dist, sharp, 1, 0) == 1 and ar_select(dist, sharp, 0, 1) == 2
@@ -429,7 +429,7 @@ def test_progress_reports_every_stored_evaluation(tmp_path):
 # -- the local process pool ----------------------------------------------------------------------
 def fly_reporting_the_pool(setup, job):
     """A stand-in for FlightSetup.fly in the worker: reports its instance range, dies once if asked."""
-    from harness import executor
+    from harness.flying import executor
 
     marker = Path(job.log_dir) / "die-once"
     if marker.exists():

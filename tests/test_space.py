@@ -11,7 +11,7 @@ import pytest
 from harness.config import (FixedGrammar, GustSpace, Range, Space, StateMachineGrammar, WindSpace, load_scenario)
 from harness.errors import InputError
 from harness.model import Command, Gust, Input, Mission, MissionItem, Wind
-from harness.space import USES, InputSpace, InvalidInput, sharpness
+from harness.campaigns.space import USES, InputSpace, InvalidInput, sharpness
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = load_scenario(REPO / "scenarios" / "paper.yaml")
@@ -365,7 +365,7 @@ def test_waypoints_round_trip(tmp_path):
 
 
 def test_loading_a_mission_outside_the_space_names_the_file(tmp_path):
-    from harness.missionfile import save_waypoints
+    from harness.station.missionfile import save_waypoints
 
     sp = ALL["paper"]
     bad = _paper_input(i1=MissionItem(Command.WAYPOINT, 40.4230, -86.9320, 12.0, param1=1.0))

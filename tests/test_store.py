@@ -13,7 +13,7 @@ import pytest
 
 from harness.codec import evaluation_from_dict, evaluation_to_dict, input_from_dict, input_to_dict
 from harness.model import Command, Evaluation, Gust, Input, Mission, MissionItem, RunResult, Status, Wind
-from harness.store import SCHEMA_VERSION, DuplicateEvaluation, Store, StoreError, run_dir
+from harness.campaigns.store import SCHEMA_VERSION, DuplicateEvaluation, Store, StoreError, run_dir
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -124,7 +124,7 @@ WRITER = textwrap.dedent("""
     import sys
     sys.path.insert(0, {tests!r})
     from test_store import make_eval
-    from harness.store import Store
+    from harness.campaigns.store import Store
     st = Store(sys.argv[1])
     c = st.find_campaign("k") or st.create_campaign("k")
     i = st.next_index(c.id)

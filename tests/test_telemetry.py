@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from harness.errors import InputError
-from harness.telemetry import Trace, TraceBuilder, load_trace, save_trace
+from harness.station.telemetry import Trace, TraceBuilder, load_trace, save_trace
 
 
 def sample_trace(n: int = 50) -> Trace:

@@ -28,7 +28,7 @@ SMOKE = REPO / "scenarios" / "smoke.yaml"
 
 def _smoke():
     from harness.config import load_scenario
-    from harness.fly import resolve_input
+    from harness.flying.fly import resolve_input
 
     sc = load_scenario(SMOKE)
 
@@ -88,7 +88,7 @@ def test_parse_viz():
 
 
 def test_no_rerun_without_viz():
-    code = ("import sys; from harness.cli import build_parser; import harness.fly, harness.run; "
+    code = ("import sys; from harness.cli import build_parser; import harness.flying.fly, harness.flying.run; "
             "build_parser().parse_args(['fly', '--scenario', 'x.yaml']); "
             "import harness.viz.scene; print('rerun' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
@@ -114,9 +114,9 @@ def test_diff_tracker_pairs_ticks_whatever_the_order():
 
 def test_sink_from_two_threads_reads_back(tmp_path):
     read_recording = _readback()
-    from harness.energy import EnergyIntegrator
+    from harness.station.energy import EnergyIntegrator
     from harness.viz import open_viz
-    from harness.viz_bench import _feed_pair, synthetic_flight
+    from harness.benchmarks.viz import _feed_pair, synthetic_flight
 
     sc, inp = _smoke()
     msgs_a = synthetic_flight(sc.home, 30.0, autopilot=3, seed=0)
@@ -172,7 +172,7 @@ def test_listener_never_raises(capsys, tmp_path):
 def test_search_timeline(tmp_path):
     read_recording = _readback()
     from harness.model import Evaluation, RunResult, Status
-    from harness.telemetry import Trace
+    from harness.station.telemetry import Trace
     from harness.viz import open_search_viz
 
     sc, inp = _smoke()
@@ -187,7 +187,7 @@ def test_search_timeline(tmp_path):
              else RunResult(Status.CRASHED, reason="tilt 80 deg"))
         sviz.evaluation(i, Evaluation(inp, a, b), trace_a=tr, trace_b=tr)
     assert sviz.best == pytest.approx(0.5) and sviz.best_idx == 4
-    from harness.viz_bench import _feed_pair, synthetic_flight   # a flight flown live during the search, as #5
+    from harness.benchmarks.viz import _feed_pair, synthetic_flight   # a flight flown live during the search, as #5
     fv = sviz.flight(5, inp, "A", "B")
     _feed_pair(fv, synthetic_flight(sc.home, 5.0), synthetic_flight(sc.home, 5.0, autopilot=12))
     fv.close()
@@ -235,7 +235,7 @@ def _stacks_present() -> bool:
 @pytest.mark.skipif(not _stacks_present(), reason="the built-in flight stacks are not there yet")
 def test_fly_viz_save_reads_back(tmp_path):
     read_recording = _readback()
-    from harness.telemetry import load_trace
+    from harness.station.telemetry import load_trace
 
     rrd = tmp_path / "flight.rrd"
     out = tmp_path / "logs"
@@ -288,8 +288,8 @@ def test_search_viz_save_reads_back(tmp_path):
 
 
 def test_bench_sink_figures():
-    from harness.bench import Figure
-    from harness.viz_bench import sink_figures
+    from harness.benchmarks.registry import Figure
+    from harness.benchmarks.viz import sink_figures
 
     figs = {f.name: f for f in sink_figures(10.0)}
     assert set(figs) == {"viz.sink_us_per_msg", "viz.sink_ms_per_sim_min", "viz.process_us_per_msg",

@@ -1,4 +1,4 @@
-"""The warm pool (harness/warm.py, sitl/forkserver.py): forked built-ins fly bit for bit like fresh ones.
+"""The warm pool (harness/flying/warm.py, sitl/forkserver.py): forked built-ins fly bit for bit like fresh ones.
 
 Real processes and real MAVLink throughout: a forked SITL must give the same energy, per-item
 split, flight time and trace as a freshly started one, a campaign through warm workers the same
@@ -16,12 +16,12 @@ import time
 import numpy as np
 import pytest
 
-from harness.campaign import run_campaign
+from harness.campaigns.campaign import run_campaign
 from harness.config import load_scenario
-from harness.launch import BUILTIN_MAVLINK_BASE, STRIDE, InstancePool, parse_spec
+from harness.flying.launch import BUILTIN_MAVLINK_BASE, STRIDE, InstancePool, parse_spec
 from harness.model import Input, Status
-from harness.run import RunOptions, fly_one
-from harness.warm import WarmPool, served_module
+from harness.flying.run import RunOptions, fly_one
+from harness.flying.warm import WarmPool, served_module
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SMOKE = load_scenario(os.path.join(ROOT, "scenarios", "smoke.yaml"))

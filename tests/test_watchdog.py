@@ -6,7 +6,7 @@ from types import SimpleNamespace
 import pytest
 
 from harness.model import Status
-from harness.watchdog import Budgets, FlightError, Watchdog
+from harness.flying.watchdog import Budgets, FlightError, Watchdog
 
 
 class Clock:

@@ -233,7 +233,7 @@ class JsonServer:
     """Serves a PhysicsCore to one ArduPilot SITL over UDP (lockstep on frame_count)."""
 
     def __init__(self, opts, core=None):
-        from aircraft.bridge import PhysicsCore
+        from aircraft.physics import PhysicsCore
 
         self.opts = opts
         self.follow_rate = opts.rate_hz is None

@@ -205,7 +205,7 @@ class HilServer:
     """Serves a PhysicsCore to one PX4 (or built-in) over TCP, lockstep on HIL_SENSOR time."""
 
     def __init__(self, opts, core=None):
-        from aircraft.bridge import PhysicsCore
+        from aircraft.physics import PhysicsCore
         from aircraft.sensors import Sensors
 
         self.opts = opts
@@ -416,7 +416,7 @@ class HilServer:
 
     def clean_stale(self) -> None:
         """Remove the sockets a PX4 that just went away leaves behind (it closes our link as it exits)."""
-        from aircraft.bridge import remove_when_stale
+        from aircraft.physics import remove_when_stale
         for path in getattr(self.opts, "stale", ()):
             remove_when_stale(path, wait_s=1.0)
 

@@ -11,7 +11,7 @@ Flight (`cpsdiff fly --viz ...`)::
     viz.close()                                             # flush; finishes the .rrd
     viz.hold()                                              # serve: keep serving until Ctrl-C / KEEP_S
 
-Search (`cpsdiff search --viz ...`: harness/campaign.py passes `on_evaluation=sviz.evaluation`)::
+Search (`cpsdiff search --viz ...`: harness/campaigns/campaign.py passes `on_evaluation=sviz.evaluation`)::
 
     sviz = open_search_viz(args.viz, scenario)
     for idx, ev in ...:

@@ -135,7 +135,7 @@ def _stored_trace(log_dir: str):
     path = os.path.join(log_dir, "trace.npz")
     if not os.path.exists(path):
         return None
-    from harness.telemetry import load_trace
+    from harness.station.telemetry import load_trace
     try:
         return load_trace(path)
     except InputError:

@@ -10,7 +10,7 @@ WebSocket frames the protocol needs are written by hand (RFC 6455, client side).
 The README screenshot was made with a flight served live, of a paper-style mission inside
 scenarios/paper.yaml's fence (TAKEOFF 10 m; WAYPOINT N18 E20 15 m; LOITER_TIME N-17 E18 8 m 3 s;
 WAYPOINT N-18 E-20 18 m; WAYPOINT N16 E-18 12 m; LAND), saved as demo.waypoints with
-harness.missionfile.save_waypoints:
+harness.station.missionfile.save_waypoints:
 
     CPSDIFF_VIZ_GRPC_PORT=19881 CPSDIFF_VIZ_WEB_PORT=19094 cpsdiff fly --scenario scenarios/paper.yaml \\
         --mission-file demo.waypoints --speedup 1 --viz serve 40 &

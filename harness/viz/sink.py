@@ -9,7 +9,7 @@ explicit time columns, so no thread-local `set_time` state is involved.
 
 Decimation (simulation time): PWM / current / mAh rows at most every `SERVO_DT_S`, poses every
 `POSE_DT_S`, trajectory points every `TRAJ_DT_S`. Every SERVO_OUTPUT_RAW sample still goes into
-the running mAh (the scenario's EnergyModel, the same left Riemann sum as harness.energy, in
+the running mAh (the scenario's EnergyModel, the same left Riemann sum as harness.station.energy, in
 floats: it agrees with the harness's exact figure to rounding as long as the motors draw nothing
 before the mission starts, which holds while disarmed); `FlightViz.final` logs the exact result.
 
@@ -29,8 +29,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from aircraft.geo import Home
-from harness.dialect import dialect_for
-from harness.energy import EnergyModel
+from harness.station.dialect import dialect_for
+from harness.station.energy import EnergyModel
 from harness.model import Input
 from harness.viz import scene
 
@@ -212,7 +212,7 @@ class VehicleSink:
         for p in motors:
             v = p - self._pwm_lo
             units += self._pwm_span if v > self._pwm_span else (v if v > 0 else 0)
-        if self._t_us_last >= 0:                    # left Riemann sum, as harness.energy does
+        if self._t_us_last >= 0:                    # left Riemann sum, as harness.station.energy does
             self._amp_s += self._current_last * (t_us - self._t_us_last) / 1e6
         self._t_us_last = t_us
         self._current_last = current = units * self._amps_per_unit

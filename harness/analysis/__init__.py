@@ -1,0 +1,1 @@
+"""Analysis: the report (figures, tables, writers), fidelity report, flight phases, statistics."""

@@ -1,0 +1,1 @@
+"""Benchmarks: the `cpsdiff bench` registry and its groups (physics, links, flights, campaigns, Ray, viz)."""

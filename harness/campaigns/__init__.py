@@ -1,0 +1,1 @@
+"""Campaigns: input space, search algorithms, results store, confirmation, minimisation, promotion, fidelity studies."""

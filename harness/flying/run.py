@@ -1,0 +1,245 @@
+"""Flying inputs: one vehicle (`fly_one`) and the paired run of both controllers (`fly_pair`).
+
+Both vehicles fly the same input at the same time, each as its own process(es) with its own
+ports. Every process is ended when its run ends, on every path: success, FlightError, any other
+exception, Ctrl-C (the `finally` blocks below are the only place processes are stopped).
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import threading
+import time
+from dataclasses import dataclass, field
+
+from aircraft.geo import Home
+from harness.codec import item_to_dict
+from harness.station.energy import EnergyModel, distance_flown
+from harness.station.gcs import FlightError, GroundStation
+from harness.flying.launch import ControllerSpec, InstanceBusy, InstancePool, Launched, launch
+from harness.station.link import Link
+from harness.model import Evaluation, Input, RunResult, Status
+from harness.station.telemetry import Trace, save_trace
+from harness.flying.watchdog import Budgets, Fence, Watchdog, derive_sim_budget
+
+
+@dataclass
+class RunOptions:
+    """How to fly: budgets, energy model, fence, seed, pacing, and whether to read the mission back."""
+
+    budgets: Budgets = field(default_factory=Budgets)
+    energy: EnergyModel = field(default_factory=EnergyModel)
+    fence: Fence | None = None
+    seed: int = 0
+    speedup: float = 0.0
+    verify_upload: bool = True
+    native_logs: bool = True       # the autopilots' own logs (PX4 ULog, ArduCopter DataFlash .bin) for this run
+
+
+@dataclass
+class Flight:
+    """One vehicle's result plus its trace (kept in memory for live views and reports)."""
+
+    result: RunResult
+    trace: Trace
+    warm_lost: bool = False      # its processes were forked by a warm pool whose server has died since
+
+
+START_ATTEMPTS = 3       # a controller that cannot start (a port taken meanwhile) is tried on this many instances
+
+
+class StartFailure(Exception):
+    """The controller's processes could not start (a port taken, ...): the machine's fault, not the autopilot's."""
+
+
+def startup_failure(launched: Launched) -> tuple[Status, str] | None:
+    """Why a controller that exited before its first HEARTBEAT did (from its own stderr/stdout), or None.
+
+    A port someone else took is the machine's fault (retried elsewhere, else `error`); a parameter
+    the built-in does not know is a refusal (`rejected`, naming it); anything else is `died`.
+    """
+    why = launched.dead()
+    if why is None:
+        return None
+    lines = []
+    for name in sorted(os.listdir(launched.log_dir)) if os.path.isdir(launched.log_dir) else ():
+        if name.endswith((".stderr.log", ".stdout.log")):
+            try:
+                with open(os.path.join(launched.log_dir, name), errors="replace") as f:
+                    lines += [ln.strip() for ln in f.read()[-20000:].splitlines() if ln.strip()]
+            except OSError:
+                continue
+    for ln in lines:
+        if "already in use" in ln or "EADDRINUSE" in ln:
+            return Status.ERROR, f"could not start: {ln}"
+    for ln in lines:
+        if "unknown parameter" in ln:
+            return Status.REJECTED, ln.removeprefix("cpsdiff sitl: error: ")
+    last = next((ln for ln in reversed(lines) if "error" in ln.lower()), "")
+    return Status.DIED, why + (f": {last}" if last else "")
+
+
+def fly_one(spec: ControllerSpec, inp: Input, home: Home, opts: RunOptions, log_dir: str, instance: int,
+            stop: threading.Event | None = None, listener=None, via=None, pool: InstancePool | None = None,
+            warm=None) -> Flight:
+    """Launch one controller, fly the input on it, and end its processes whatever happens.
+
+    `via` maps the ground station's port to the one the vehicle is told to send to (a relay in tests).
+    If the controller cannot start because a port was taken meanwhile (another campaign on the same
+    machine), it is started again on another instance from `pool` (START_ATTEMPTS in all); if it
+    still cannot, the run is `error` with the reason, never the autopilot's `died`.
+    `warm` (harness.flying.warm.WarmPool) forks the built-in processes warm; a run whose processes died
+    because the pool's server did (not the autopilot's doing) is flown again with fresh processes.
+    """
+    for attempt in range(START_ATTEMPTS):
+        try:
+            flight = _fly_one(spec, inp, home, opts, log_dir, instance, stop, listener, via, warm)
+            if warm is not None and flight.result.status is Status.DIED and flight.warm_lost \
+                    and not (stop is not None and stop.is_set()):
+                shutil.rmtree(log_dir, ignore_errors=True)
+                flight = _fly_one(spec, inp, home, opts, log_dir, instance, stop, listener, via, None)
+            return flight
+        except StartFailure as exc:
+            if pool is None or attempt == START_ATTEMPTS - 1:
+                reason = f"{exc} (after {attempt + 1} attempt{'s' if attempt else ''})"
+                result = RunResult(status=Status.ERROR, reason=reason, controller=spec.label, log_dir=log_dir)
+                save_trace(os.path.join(log_dir, "trace.npz"), Trace.empty())
+                return Flight(result, Trace.empty())
+            instance = pool.take()
+            shutil.rmtree(log_dir, ignore_errors=True)
+    raise AssertionError("unreachable")
+
+
+def _fly_one(spec: ControllerSpec, inp: Input, home: Home, opts: RunOptions, log_dir: str, instance: int,
+             stop: threading.Event | None, listener, via, warm=None) -> Flight:
+    stop = stop or threading.Event()
+    os.makedirs(log_dir, exist_ok=True)
+    t0 = time.monotonic()
+    link = Link(tlog=os.path.join(log_dir, "flight.tlog"))
+    launched = None
+    gcs = None
+    status, reason = Status.OK, ""
+    held_items: list[dict] = []
+    sim_budget = opts.budgets.sim_time_s or derive_sim_budget(inp.mission.items, home)
+    try:
+        port = via(link.address[1]) if via else link.address[1]
+        try:
+            launched = launch(spec, instance, port, opts.seed, home, inp.wind, log_dir, opts.speedup,
+                              opts.native_logs, warm=warm)
+        except InstanceBusy as exc:
+            link.close()
+            raise StartFailure(str(exc)) from None
+        dog = Watchdog(opts.budgets, sim_budget, opts.fence, launched.dead, time.monotonic, stop.is_set)
+        gcs = GroundStation(link, opts.energy, check=dog, clock=launched.clock, events=launched.events)
+        if listener is not None:
+            gcs.listeners.append(listener)
+        gcs.connect()
+        gcs.request_streams()
+        gcs.wait_ready()
+        gcs.check_params(spec.params)
+        gcs.upload(inp.mission.items, home)
+        if opts.verify_upload:
+            held = gcs.verify(inp.mission.items, home)
+        else:
+            held = tuple(gcs.dialect.held(it) for it in inp.mission.items)
+        held_items = [item_to_dict(it) for it in held]
+        gcs.start_mission(launched.settle_s)
+        gcs.watch()
+    except FlightError as exc:
+        status, reason = exc.status, exc.reason
+        if status is Status.DIED and launched is not None and (gcs is None or gcs.view.sysid is None):
+            early = startup_failure(launched)        # it never said a word: why did it go?
+            if early is not None:
+                status, reason = early
+                if status is Status.ERROR:
+                    launched.stop()
+                    link.close()
+                    raise StartFailure(reason) from None
+    except StartFailure:
+        raise
+    except Exception as exc:             # a harness bug must not lose the other vehicle's result
+        status, reason = Status.ERROR, f"{type(exc).__name__}: {exc}"
+    finally:
+        if launched is not None:
+            launched.stop()
+        link.close()
+    result = RunResult(status=status, reason=reason, controller=spec.label, log_dir=log_dir,
+                       wall_s=time.monotonic() - t0, held_items=held_items)
+    trace = Trace.empty()
+    if gcs is not None:
+        summary = gcs.energy.summary()
+        trace = gcs.trace.build()
+        result.consumed_mah = summary.consumed_mah
+        result.pack_pct = summary.pack_pct
+        result.flight_time_s = summary.duration_s
+        result.mean_current_a = summary.mean_current_a
+        result.peak_current_a = summary.peak_current_a
+        result.per_item_mah = list(summary.per_item_mah)
+        result.sample_gaps = summary.gaps
+        result.samples = summary.samples
+        result.sim_time_s = gcs.end_sim_s if gcs.end_sim_s is not None else gcs.view.sim_s
+        result.armed_sim_s = gcs.start_sim_s
+        result.distance_m = distance_flown(trace.pos_ned) if len(trace) > 1 else 0.0
+        if status is Status.OK and summary.samples < 2:
+            result.status, result.reason = Status.ERROR, "no SERVO_OUTPUT_RAW samples during the flight"
+    result.native_logs = native_logs(log_dir)
+    save_trace(os.path.join(log_dir, "trace.npz"), trace)
+    lost = launched is not None and launched.warm and warm is not None and not warm.alive
+    return Flight(result, trace, warm_lost=lost)
+
+
+NATIVE_LOG_SUFFIXES = (".ulg", ".BIN", ".bin")
+
+
+def native_logs(log_dir: str) -> list[str]:
+    """The autopilot's own logs a run left (PX4 ULog, ArduCopter DataFlash), relative to its folder."""
+    found = []
+    for root, _dirs, files in os.walk(log_dir):
+        for name in files:
+            if name.endswith(NATIVE_LOG_SUFFIXES) and name != "eeprom.bin":
+                found.append(os.path.relpath(os.path.join(root, name), log_dir))
+    return sorted(found)
+
+
+def fly_pair(inp: Input, home: Home, a: ControllerSpec, b: ControllerSpec, opts: RunOptions, log_dir: str,
+             pool: InstancePool | None = None, listeners=(None, None), warm=None) -> tuple[Evaluation, Flight, Flight]:
+    """Fly the same input on both controllers at the same time; Diff only if both are OK (`warm`: see fly_one)."""
+    pool = pool or InstancePool()
+    stop = threading.Event()
+    flights: dict[str, Flight] = {}
+    t0 = time.monotonic()
+    ia, ib = pool.take(), pool.take()
+
+    done = {"a": threading.Event(), "b": threading.Event()}
+
+    def worker(side: str, spec: ControllerSpec, instance: int, listener) -> None:
+        try:
+            flights[side] = fly_one(spec, inp, home, opts, os.path.join(log_dir, side), instance, stop, listener,
+                                    pool=pool, warm=warm)
+        finally:
+            done[side].set()
+
+    threads = [threading.Thread(target=worker, args=("a", a, ia, listeners[0]), daemon=True),
+               threading.Thread(target=worker, args=("b", b, ib, listeners[1]), daemon=True)]
+    for t in threads:
+        t.start()
+    # Waiting on Events, not Thread.join: a KeyboardInterrupt (Ctrl-C, or SIGTERM turned into one)
+    # inside join() can mark a thread that is still running as finished (CPython bpo-45274), and the
+    # process would then exit before the flights have stopped their autopilots.
+    try:
+        for e in done.values():
+            while not e.wait(0.2):
+                pass
+    except BaseException:
+        stop.set()                       # each fly_one stops its processes in its finally
+        deadline = time.monotonic() + 30.0
+        for e in done.values():
+            while not e.is_set() and time.monotonic() < deadline:
+                try:
+                    e.wait(0.2)
+                except KeyboardInterrupt:
+                    continue
+        raise
+    ev = Evaluation(inp, flights["a"].result, flights["b"].result, seed=opts.seed,
+                    wall_s=time.monotonic() - t0)
+    return ev, flights["a"], flights["b"]

@@ -1,0 +1,1 @@
+"""The ground station: MAVLink link, wire dialect, GCS, clocks, energy, traces, mission files."""
