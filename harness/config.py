@@ -1055,7 +1055,13 @@ def absolute_spec(text: str) -> str:
     body, sep, query = text.partition("?")
     kind, colon, target = body.partition(":")
     if colon and kind != "builtin" and target:
-        target = os.path.abspath(os.path.expanduser(target))
+        from harness.families import by_kind
+        try:
+            is_path = by_kind(kind).path_target
+        except KeyError:                   # an unknown kind: parse_spec reports it
+            is_path = True
+        if is_path:
+            target = os.path.abspath(os.path.expanduser(target))
     return f"{kind}{colon}{target}{sep}{query}"
 
 

@@ -30,7 +30,8 @@ from pathlib import Path
 import pytest
 
 from harness.config import load_scenario
-from harness.station.dialect import ARDUPILOT, PX4 as PX4_DIALECT
+from harness.families.arducopter import ARDUPILOT
+from harness.families.px4 import PX4 as PX4_DIALECT
 from harness.errors import InputError
 from harness.flying.launch import InstancePool, parse_spec
 from harness.model import Command, Input, MissionItem, Status
@@ -279,7 +280,8 @@ def _fake_exe(path) -> str:
 
 
 def test_arducopter_command_line(tmp_path):
-    from harness.flying.launch import ARDUCOPTER_PARAMS, arducopter_command, arducopter_rate, launch
+    from harness.families.arducopter import ARDUCOPTER_PARAMS, arducopter_command, arducopter_rate
+    from harness.flying.launch import launch
 
     exe = _fake_exe(tmp_path / "bin" / "arducopter")
     user = tmp_path / "mine.parm"
@@ -336,7 +338,7 @@ def test_specs_take_the_build_folder_or_the_binary_and_refuse_anything_else(tmp_
     (build / "etc" / "init.d-posix" / "airframes" / "10016_none_iris").write_text("#!/bin/sh\n")
     for target in (build, build / "bin" / "px4", tmp_path / "px4"):
         spec = parse_spec(f"px4:{target}")
-        from harness.flying.launch import px4_build
+        from harness.families.px4 import px4_build
         assert px4_build(spec.target)[0] == str(build)
     for text, message in ((f"px4:{build}?settle=-1", "settle"), (f"px4:{build}?gate=2", "gate"),
                           ("builtin:px4?gate=0", "unknown option")):
@@ -345,7 +347,7 @@ def test_specs_take_the_build_folder_or_the_binary_and_refuse_anything_else(tmp_
 
 
 def test_px4_launcher_prepares_a_private_etc_bin_and_fresh_rootfs(tmp_path):
-    from harness.flying.launch import PX4_PARAMS, prepare_px4
+    from harness.families.px4 import PX4_PARAMS, prepare_px4
 
     build = tmp_path / "px4_sitl_default"
     exe = _fake_exe(build / "bin" / "px4")
@@ -385,7 +387,9 @@ def test_px4_launcher_prepares_a_private_etc_bin_and_fresh_rootfs(tmp_path):
 def test_stale_px4_socket_is_removed_and_a_live_one_marks_the_instance_busy(tmp_path):
     import socket as so
 
-    from harness.flying.launch import instance_ports_free, px4_socket, remove_stale_socket, socket_alive
+    from harness.families.px4 import px4_socket
+    from harness.flying.launch import instance_ports_free
+    from harness.flying.processes import remove_stale_socket, socket_alive
 
     inst = 497
     path = px4_socket(inst)
@@ -465,7 +469,7 @@ def _active(lines: list[str], prefix: str) -> list[str]:
 @pytest.mark.parametrize("mode", ["lean", "gcs", "stock"])
 def test_px4_mavlink_option_says_which_links_run(mode, tmp_path):
     """mavlink=lean (default): the GCS link alone, no stream lines; gcs: with its stream lines; stock: as built."""
-    from harness.flying.launch import px4_mavlink_script, prepare_px4
+    from harness.families.px4 import prepare_px4, px4_mavlink_script
 
     build = tmp_path / "px4_sitl_default"
     _fake_exe(build / "bin" / "px4")
@@ -499,7 +503,8 @@ def test_px4_mavlink_option_says_which_links_run(mode, tmp_path):
 
 def test_native_logs_option_reaches_both_launchers(tmp_path):
     """Campaigns (native logs off): ArduCopter LOG_BACKEND_TYPE 0, PX4 SDLOG_BACKEND 0; on: neither is set."""
-    from harness.flying.launch import _px4_param_lines, arducopter_command
+    from harness.families.arducopter import arducopter_command
+    from harness.families.px4 import _px4_param_lines
 
     exe = _fake_exe(tmp_path / "bin" / "arducopter")
     spec = parse_spec(f"arducopter:{exe}")

@@ -141,7 +141,9 @@ def _arducopter_idle(binary: str, log_dir: str, responder: str = "float32", nati
     from aircraft.physics import BridgeOptions, Stopper
     from aircraft.geo import Home
     from aircraft.links.ardupilot_json import JsonServer, decode_servo, port_for
-    from harness.flying.launch import InstancePool, Launched, _fresh_dir, _start, arducopter_command, parse_spec
+    from harness.families.arducopter import arducopter_command
+    from harness.flying.launch import InstancePool, Launched, parse_spec
+    from harness.flying.processes import fresh_dir, start_process
 
     inst = InstancePool(start=240, count=8).take()   # ArduCopter: instances < 256
     home = Home(40.4222, -86.9322, 180.0)
@@ -190,8 +192,8 @@ def _arducopter_idle(binary: str, log_dir: str, responder: str = "float32", nati
             stopper.stop = True
     th = _responder(stop, serve)
     spec = parse_spec(f"arducopter:{binary}")
-    work = _fresh_dir(os.path.join(log_dir, "arducopter"))
-    proc = _start(arducopter_command(spec, inst, 9, home, work, native_logs=native_logs), log_dir, "arducopter",
+    work = fresh_dir(os.path.join(log_dir, "arducopter"))
+    proc = start_process(arducopter_command(spec, inst, 9, home, work, native_logs=native_logs), log_dir, "arducopter",
                   cwd=work)
     launched = Launched([proc], ["arducopter"], log_dir)
     try:
@@ -225,7 +227,9 @@ def _px4_idle(build: str, log_dir: str, responder: str = "struct", mavlink: str 
     from aircraft.links.mavlink_frames import FramePacker
     from aircraft.links.px4_hil import CLOCK_START_US, FIELDS_ALL, GPS_EPOCH_US, HilServer, MavStream, port_for
     from aircraft.links.reference import pymavlink_batch
-    from harness.flying.launch import InstancePool, Launched, _fresh_dir, _start, parse_spec, prepare_px4
+    from harness.families.px4 import prepare_px4
+    from harness.flying.launch import InstancePool, Launched, parse_spec
+    from harness.flying.processes import fresh_dir, start_process
 
     inst = InstancePool(start=240, count=8).take()
     stop = threading.Event()
@@ -297,9 +301,9 @@ def _px4_idle(build: str, log_dir: str, responder: str = "struct", mavlink: str 
             server.close()
     th = _responder(stop, serve)
     spec = parse_spec(f"px4:{build}?mavlink={mavlink}")
-    work = _fresh_dir(os.path.join(log_dir, "px4"))
+    work = fresh_dir(os.path.join(log_dir, "px4"))
     cmd, env = prepare_px4(spec, inst, 9, work, native_logs=native_logs)
-    proc = _start(cmd, log_dir, "px4", cwd=os.path.join(work, "rootfs"), env=env)
+    proc = start_process(cmd, log_dir, "px4", cwd=os.path.join(work, "rootfs"), env=env)
     launched = Launched([proc], ["px4"], log_dir)
     try:
         return _measure(proc, th, count, dt_us / 1e6, PX4_WARMUP_S)

@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from harness.errors import InputError
-from harness.model import Evaluation, pair_status
+from harness.model import pair_status
 
 MINIMIZE_ALGORITHM = "minimize"     # campaigns written by harness/campaigns/minimize.py: nothing to confirm
 

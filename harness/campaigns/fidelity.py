@@ -189,7 +189,7 @@ def run_study(scenario, inputs: Sequence[StudyInput], real_a: str, real_b: str, 
     from harness.campaigns.lock import CampaignLock
     from harness.config import absolute_spec
     from harness.flying.executor import MAX_INSTANCE, Job, LocalExecutor
-    from harness.flying.launch import ARDUCOPTER_MAX_INSTANCE, parse_spec
+    from harness.flying.launch import instance_limit, parse_spec
     from harness.campaigns.store import DuplicateEvaluation, Store, store_path_problem
 
     src = scenario.source or scenario.name
@@ -203,7 +203,7 @@ def run_study(scenario, inputs: Sequence[StudyInput], real_a: str, real_b: str, 
         raise InputError(f"--repeats: must be at least 1, got {repeats}")
     if workers < 1:
         raise InputError(f"--workers: must be at least 1, got {workers}")
-    top = ARDUCOPTER_MAX_INSTANCE if "arducopter" in (spec_ra.kind, spec_rb.kind) else MAX_INSTANCE
+    top = instance_limit((spec_ra, spec_rb), MAX_INSTANCE)
     if instance_base < 0 or instance_base + INSTANCES_PER_WORKER - 1 > top:
         raise InputError(f"--instance-base: must be in 0..{top - INSTANCES_PER_WORKER + 1}, got {instance_base}")
     workers = max(1, min(workers, (top + 1 - instance_base) // INSTANCES_PER_WORKER))

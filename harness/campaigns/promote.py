@@ -167,7 +167,7 @@ def promote_campaign(db, campaign: int | str, a: str | None = None, b: str | Non
     from harness.model import pair_status
     from harness.campaigns.confirm import check_store_path, scenario_of
     from harness.flying.executor import MAX_INSTANCE, FlightSetup, Job, LocalExecutor
-    from harness.flying.launch import ARDUCOPTER_MAX_INSTANCE, parse_spec
+    from harness.flying.launch import instance_limit, parse_spec
     from harness.campaigns.store import DuplicateEvaluation, Store
 
     db = Path(db)
@@ -179,7 +179,7 @@ def promote_campaign(db, campaign: int | str, a: str | None = None, b: str | Non
         scenario = scenario_of(camp, str(db))
         a, b, top_k, repeats = resolve(scenario, a, b, top_k, repeats, f"{db}: campaign {camp.name!r}")
         pa, pb = parse_spec(a, "--a"), parse_spec(b, "--b")
-        top = ARDUCOPTER_MAX_INSTANCE if "arducopter" in (pa.kind, pb.kind) else MAX_INSTANCE
+        top = instance_limit((pa, pb), MAX_INSTANCE)
         if instance_base < 0 or instance_base + INSTANCES_PER_WORKER - 1 > top:
             raise InputError(f"--instance-base: must be in 0..{top - INSTANCES_PER_WORKER + 1}, got {instance_base}")
         best = store.best(camp.id, top_k + 16) if top_k else []   # inf (a side drew nothing) is no finding

@@ -235,10 +235,8 @@ class LocalExecutor(Executor):
                  fly: Callable[[FlightSetup, Job], Evaluation] = _worker_fly) -> None:
         if workers < 1:
             raise ValueError(f"workers: must be at least 1, got {workers}")
-        top = MAX_INSTANCE
-        if "arducopter" in (getattr(setup.spec_a, "kind", ""), getattr(setup.spec_b, "kind", "")):
-            from harness.flying.launch import ARDUCOPTER_MAX_INSTANCE   # real ArduCopter SITL: -I is a uint8
-            top = ARDUCOPTER_MAX_INSTANCE
+        from harness.flying.launch import instance_limit   # e.g. real ArduCopter SITL: -I is a uint8
+        top = instance_limit((setup.spec_a, setup.spec_b), MAX_INSTANCE)
         if instance_base < 0 or instance_base + per_worker * workers - 1 > top:
             raise ValueError(f"{workers} workers x {per_worker} SITL instances from {instance_base} "
                              f"do not fit in instance numbers 0..{top}")

@@ -394,10 +394,8 @@ class RayExecutor(Executor):
                  instance_base: int = 0, instances: int | None = None, logs: str = "auto",
                  lock_dir: str | None = None, check_code: bool = True,
                  fly: Callable[[FlightSetup, Job, InstancePool], Evaluation] = fly_job) -> None:
-        top = MAX_INSTANCE
-        if "arducopter" in (getattr(setup.spec_a, "kind", ""), getattr(setup.spec_b, "kind", "")):
-            from harness.flying.launch import ARDUCOPTER_MAX_INSTANCE
-            top = ARDUCOPTER_MAX_INSTANCE
+        from harness.flying.launch import instance_limit
+        top = instance_limit((setup.spec_a, setup.spec_b), MAX_INSTANCE)
         hi = top if instances is None else instance_base + instances - 1
         if instance_base < 0 or hi > top or hi - instance_base + 1 < 2:
             raise InputError(f"--instance-base: SITL instances {instance_base}..{hi} per node: need at least 2 "

@@ -21,7 +21,7 @@ import sys
 import threading
 import time
 
-from harness.flying.launch import _start
+from harness.flying.processes import start_process
 
 SERVED_MODULES = ("sitl", "aircraft.bridge")
 START_TIMEOUT_S = 30.0
@@ -124,7 +124,7 @@ class WarmPool:
         def keep() -> None:
             # the server's parent-death signal follows this thread: it lives until the pool closes
             try:
-                started["proc"] = _start([sys.executable, "-m", "sitl.forkserver", "--socket", self._name], log_dir,
+                started["proc"] = start_process([sys.executable, "-m", "sitl.forkserver", "--socket", self._name], log_dir,
                                          f"forkserver-{os.getpid()}", cwd=log_dir, death_signal="TERM")
             except BaseException as exc:             # noqa: BLE001 - reported to the caller below
                 started["error"] = exc

@@ -1,8 +1,7 @@
-"""What differs between autopilot families from a ground station's side: modes, arming, mission start.
+"""What differs between autopilot families from a ground station's side: modes, arming, mission numbering, storage.
 
-One small object per family, chosen from HEARTBEAT.autopilot. Facts from ../shared/PROTOCOLS.md:
-ArduCopter flies a mission from GUIDED -> arm -> MISSION_START(0, 0) and keeps home as item 0;
-PX4 takes DO_SET_MODE with main and sub mode as separate params and starts with MISSION_START.
+One small object per family, held by the family's module (harness/families/) and chosen from
+HEARTBEAT.autopilot by harness.families.dialect_for; nothing here belongs to any one family.
 """
 from __future__ import annotations
 
@@ -30,6 +29,7 @@ class Dialect:
     storage: str = "float32"             # how items are held: "float32" (PX4) or "ardupilot" (cm, whole s)
     prearm_health_only: bool = False     # PX4 sets SYS_STATUS' pre-arm health bit without its present bit
     param_bytewise: bool = False         # PX4 puts an integer parameter's bits in PARAM_VALUE's float (ArduPilot casts)
+    mode_layout: str = "custom"          # HEARTBEAT custom_mode: "custom" (the mode number) or "px4" (main, sub bytes)
 
     def held(self, item: MissionItem) -> MissionItem:
         """The item as this family stores (and flies) it: what a read-back returns and what is flown.
@@ -56,7 +56,7 @@ class Dialect:
 
     def mode_name(self, custom_mode: int) -> str:
         """Name of a HEARTBEAT custom_mode in this family ('?N' if unknown)."""
-        if self.name == "px4":
+        if self.mode_layout == "px4":
             main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
             for name, (m, s) in self.modes.items():
                 if m == main and (s == sub or m != 4):
@@ -80,29 +80,3 @@ class Dialect:
         """Mission item index of a wire seq (-1 for ArduPilot's home item)."""
         return seq - 1 if self.home_is_item0 else seq
 
-
-ARDUPILOT = Dialect(
-    name="ardupilot", autopilot=MAV_AUTOPILOT_ARDUPILOTMEGA, home_is_item0=True, arm_mode="GUIDED",
-    mission_modes=("AUTO",),
-    modes={"STABILIZE": (0, 0), "ACRO": (1, 0), "ALT_HOLD": (2, 0), "AUTO": (3, 0), "GUIDED": (4, 0),
-           "LOITER": (5, 0), "RTL": (6, 0), "CIRCLE": (7, 0), "LAND": (9, 0), "POSHOLD": (16, 0),
-           "BRAKE": (17, 0), "SMART_RTL": (21, 0)},
-    storage="ardupilot",
-)
-PX4 = Dialect(
-    name="px4", autopilot=MAV_AUTOPILOT_PX4, home_is_item0=False, arm_mode=None,
-    mission_modes=("AUTO.MISSION",),
-    modes={"MANUAL": (1, 0), "ALTCTL": (2, 0), "POSCTL": (3, 0), "ACRO": (5, 0), "OFFBOARD": (6, 0),
-           "STABILIZED": (7, 0), "AUTO.READY": (4, 1), "AUTO.TAKEOFF": (4, 2), "AUTO.LOITER": (4, 3),
-           "AUTO.MISSION": (4, 4), "AUTO.RTL": (4, 5), "AUTO.LAND": (4, 6)},
-    storage="float32", prearm_health_only=True, param_bytewise=True,
-)
-
-
-def dialect_for(autopilot: int) -> Dialect:
-    """The dialect of a HEARTBEAT.autopilot value."""
-    if autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA:
-        return ARDUPILOT
-    if autopilot == MAV_AUTOPILOT_PX4:
-        return PX4
-    raise ValueError(f"unsupported autopilot family {autopilot} in HEARTBEAT (ArduPilot 3 and PX4 12 are)")

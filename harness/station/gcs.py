@@ -18,7 +18,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from aircraft.geo import Home, ned_from_geodetic
 from harness.station.clock import WallClock
-from harness.station.dialect import Dialect, dialect_for
+from harness.families import dialect_for
+from harness.station.dialect import Dialect
 from harness.station.energy import EnergyIntegrator, EnergyModel
 from harness.station.link import Link
 from harness.model import Command, MissionItem, Status

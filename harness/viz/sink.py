@@ -29,7 +29,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from aircraft.geo import Home
-from harness.station.dialect import dialect_for
+from harness.families import dialect_for
 from harness.station.energy import EnergyModel
 from harness.model import Input
 from harness.viz import scene

@@ -1,0 +1,155 @@
+"""The processes of one controller: start each in its own session, ended by the kernel if the harness dies; stop them for sure.
+
+Below harness/flying/launch.py and the families' launchers (harness/families/), which start their
+processes with `start_process` and collect them in a `Launched`; the warm pool (harness/flying/warm.py)
+falls back to `start_process` too.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import time
+from dataclasses import dataclass, field
+
+from harness.station.clock import WallClock
+
+
+@dataclass
+class Launched:
+    """The processes of one controller, each in its own process group, and how to talk to its clock.
+
+    `clock` is the ground station's end of the bridge's clock gate (harness/station/clock.py) when there
+    is a bridge, else a wall clock; `events` PX4's event metadata (to read its refusals); `stale`
+    the files an abruptly ended autopilot leaves behind (PX4's /tmp/px4-sock-N), removed by stop().
+    """
+
+    procs: list[subprocess.Popen] = field(default_factory=list)
+    names: list[str] = field(default_factory=list)
+    log_dir: str = ""
+    clock: object = field(default_factory=WallClock)
+    events: object = None
+    stale: list[str] = field(default_factory=list)
+    settle_s: float = 0.0      # through the gate, the flight starts at this vehicle time at the earliest
+    lock: int | None = None    # the fd holding this instance's lock (lock_instance), closed by stop()
+    warm: bool = False         # a process was forked by a warm pool (harness/flying/warm.py), not started fresh
+
+    def dead(self) -> str | None:
+        """Why the controller is no longer running (a process exited), or None."""
+        for p, name in zip(self.procs, self.names):
+            rc = p.poll()
+            if rc is not None:
+                how = f"killed by signal {-rc}" if rc < 0 else f"exited with code {rc}"
+                return f"{name} process {how}"
+        return None
+
+    def stop(self, grace_s: float = 3.0) -> None:
+        """End every process group: SIGCONT (a stopped process cannot die politely), SIGTERM, then SIGKILL.
+
+        The clock gate opens first: an autopilot waiting for its physics obeys no SIGTERM.
+        """
+        try:
+            self.clock.close()
+        except OSError:
+            pass
+        for p in self.procs:
+            for sig in (signal.SIGCONT, signal.SIGTERM):
+                try:
+                    os.killpg(p.pid, sig)
+                except (ProcessLookupError, PermissionError):
+                    pass
+        deadline = time.monotonic() + grace_s
+        for p in self.procs:
+            try:
+                p.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+        for p in self.procs:
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+            try:
+                p.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                pass
+        for path in self.stale:
+            remove_stale_socket(path)
+        if self.lock is not None:
+            os.close(self.lock)
+            self.lock = None
+
+
+SETPRIV = shutil.which("setpriv")
+
+
+def _die_with_parent(sig: int) -> None:
+    """In the child before exec: PR_SET_PDEATHSIG (fallback when util-linux's setpriv is missing)."""
+    import ctypes
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, sig)
+    except (OSError, AttributeError):
+        pass
+
+
+def start_process(cmd: list[str], log_dir: str, name: str, cwd: str | None = None,
+           env: dict[str, str] | None = None, death_signal: str = "KILL") -> subprocess.Popen:
+    """Start one process in its own session, logs in log_dir, ended by the kernel if its parent dies.
+
+    `death_signal` (KILL, or TERM for our own processes, which clean up on it) is delivered when
+    the thread that started it ends: a harness that is SIGKILLed leaves no autopilot behind (a
+    real binary waiting for its physics obeys nothing but SIGKILL).
+    """
+    os.makedirs(log_dir, exist_ok=True)
+    out = open(os.path.join(log_dir, f"{name}.stdout.log"), "wb")
+    err = open(os.path.join(log_dir, f"{name}.stderr.log"), "wb")
+    preexec = None
+    if SETPRIV:
+        cmd = [SETPRIV, f"--pdeathsig={death_signal}", "--", *cmd]
+    else:
+        sig = getattr(signal, f"SIG{death_signal}")
+        preexec = lambda: _die_with_parent(sig)      # noqa: E731
+    try:
+        return subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=out, stderr=err, start_new_session=True,
+                                cwd=cwd or log_dir, env=env, preexec_fn=preexec)
+    finally:
+        out.close()
+        err.close()
+
+
+def socket_alive(path: str) -> bool:
+    """True if a process accepts connections on this UNIX socket."""
+    import socket as _socket
+    if not os.path.exists(path):
+        return False
+    s = _socket.socket(_socket.AF_UNIX, _socket.SOCK_STREAM)
+    s.settimeout(0.2)
+    try:
+        s.connect(path)
+        return True
+    except (ConnectionRefusedError, FileNotFoundError):
+        return False             # nobody listens: stale
+    except OSError:
+        return True              # a busy listener (full backlog, timeout) is still a listener
+    finally:
+        s.close()
+
+
+def remove_stale_socket(path: str) -> bool:
+    """Remove a UNIX socket nobody serves any more (a SIGKILLed PX4's); True if removed."""
+    if os.path.lexists(path) and not socket_alive(path):
+        try:
+            os.unlink(path)
+            return True
+        except OSError:
+            return False
+    return False
+
+
+def fresh_dir(path: str) -> str:
+    """An empty folder at `path` (whatever was there is removed): nothing leaks from one run into the next."""
+    if os.path.lexists(path):
+        shutil.rmtree(path) if os.path.isdir(path) and not os.path.islink(path) else os.remove(path)
+    os.makedirs(path)
+    return path
