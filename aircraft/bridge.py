@@ -29,7 +29,6 @@ import argparse
 import os
 import signal
 import sys
-import time
 
 from aircraft.cli_args import add_environment_arguments, environment_from_args
 from aircraft.physics import BridgeOptions, PhysicsCore, Stopper, remove_when_stale

@@ -28,7 +28,7 @@ from typing import Sequence
 
 import jsbsim
 
-from aircraft.geo import Home, _radii
+from aircraft.geo import Home, earth_radii
 from aircraft.wind import Gust, Wind, from_direction_to_ned
 
 __all__ = ["Vehicle", "VehicleState", "MODELS_DIR"]
@@ -208,7 +208,7 @@ class Vehicle:
         self.dt = 1.0 / self.rate_hz
         self._model_dir = model_dir
         self._info = _read_model_info(model_dir, model)
-        rm, rn = _radii(math.radians(home.lat_deg))
+        rm, rn = earth_radii(math.radians(home.lat_deg))
         self._deg_n = math.radians(1.0) * rm                                   # m per degree of latitude
         self._deg_e = math.radians(1.0) * rn * math.cos(math.radians(home.lat_deg))
         self._wind: Wind | None = None

@@ -27,8 +27,8 @@ import pytest
 
 from harness.config import load_scenario
 from harness.model import Command, Home, MissionItem
-from harness.analysis.phases import PHASES, plan, split
-from harness.analysis.stats import ErrorSummary, percentile, ranks, spearman
+from harness.campaigns.phases import PHASES, plan, split
+from harness.campaigns.stats import ErrorSummary, percentile, ranks, spearman
 from harness.campaigns.store import Store
 from tests.support import ENABLE_HINT, real_autopilot, real_processes, sitl_processes
 

@@ -389,7 +389,7 @@ def test_stale_px4_socket_is_removed_and_a_live_one_marks_the_instance_busy(tmp_
 
     from harness.families.px4 import px4_socket
     from harness.flying.launch import instance_ports_free
-    from harness.flying.processes import remove_stale_socket, socket_alive
+    from harness.families.runfiles import remove_stale_socket, socket_alive
 
     inst = 497
     path = px4_socket(inst)

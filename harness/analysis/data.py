@@ -147,7 +147,7 @@ def load(dbs: Sequence[str | Path]) -> tuple[list[CampaignData], list[CampaignDa
                 data = CampaignData(db, c, sc, store.evaluations(c.id), store.status_counts(c.id),
                                     findings(store, c.id))
                 (minimized if c.algorithm == MINIMIZE_ALGORITHM else search).append(data)
-    if not search and not any(_has_studies(db) for db in dbs):
+    if not search and not any(has_studies(db) for db in dbs):
         raise InputError.at(dbs[0], "campaigns", "no search campaign stored")
     scenarios = {c.scenario_name for c in search}
     for c in search:
@@ -155,10 +155,12 @@ def load(dbs: Sequence[str | Path]) -> tuple[list[CampaignData], list[CampaignDa
     return search, minimized
 
 
-def _has_studies(db: str | Path) -> bool:
-    from harness.analysis.fidelity_report import has_studies
+def has_studies(db: str | Path) -> bool:
+    """Whether a store holds any fidelity study."""
+    from harness.campaigns.store import Store
 
-    return has_studies(db)
+    with Store(db) as store:
+        return bool(store.studies())
 
 
 def group(campaigns: Sequence[CampaignData]) -> dict[str, list[CampaignData]]:

@@ -101,7 +101,7 @@ def _safe(text: str) -> str:
 
 def fidelity_section(doc: Doc, studies: Sequence, out: Path, dpi: int = DPI, multi_db: bool = False) -> list[Path]:
     """Append the fidelity section for these studies to `doc`; returns the figures written into `out`."""
-    from harness.analysis.phases import PHASES
+    from harness.campaigns.phases import PHASES
 
     figs: list[Path] = []
     doc.h(2, "Fidelity: the built-ins against the real autopilots")
@@ -192,11 +192,3 @@ def promotion_section(doc: Doc, campaigns: Sequence) -> None:
           "flights without a Diff.")
     doc.table(["algorithm", "campaign", "evaluation", "built-in Diff", "built-in re-flown", "pair", "flights",
                "real mean", "sd", "min", "max", "failed"], rows, right=(3, 4, 6, 7, 8, 9, 10, 11))
-
-
-def has_studies(db: str | Path) -> bool:
-    """Whether a store holds any fidelity study."""
-    from harness.campaigns.store import Store
-
-    with Store(db) as store:
-        return bool(store.studies())

@@ -143,7 +143,8 @@ def _arducopter_idle(binary: str, log_dir: str, responder: str = "float32", nati
     from aircraft.links.ardupilot_json import JsonServer, decode_servo, port_for
     from harness.families.arducopter import arducopter_command
     from harness.flying.launch import InstancePool, Launched, parse_spec
-    from harness.flying.processes import fresh_dir, start_process
+    from harness.families.runfiles import fresh_dir
+    from harness.flying.processes import start_process
 
     inst = InstancePool(start=240, count=8).take()   # ArduCopter: instances < 256
     home = Home(40.4222, -86.9322, 180.0)
@@ -229,7 +230,8 @@ def _px4_idle(build: str, log_dir: str, responder: str = "struct", mavlink: str 
     from aircraft.links.reference import pymavlink_batch
     from harness.families.px4 import prepare_px4
     from harness.flying.launch import InstancePool, Launched, parse_spec
-    from harness.flying.processes import fresh_dir, start_process
+    from harness.families.runfiles import fresh_dir
+    from harness.flying.processes import start_process
 
     inst = InstancePool(start=240, count=8).take()
     stop = threading.Event()

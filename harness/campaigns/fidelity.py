@@ -8,11 +8,11 @@ and PX4 SITL, flown `repeats` times each, because they are not bit-reproducible)
 * the energy error, 100 x (built-in mAh - real mean mAh) / real mean mAh, signed (negative: the
   built-in draws less), as |error| median / p90 / max plus the signed mean and median;
 * the flight-time error (arming to disarming), the same way;
-* the per-mission-item energy error (each item's segment, harness/analysis/phases.py; items whose real
+* the per-mission-item energy error (each item's segment, harness/campaigns/phases.py; items whose real
   segment drew less than ITEM_FLOOR_MAH are left out, their percentage says nothing);
 * the real runs' own spread (sample standard deviation over the repeats, % of their mean), to
   read the error against;
-* a per-phase breakdown (takeoff, transit, turn, hold, landing; harness/analysis/phases.py): each phase's
+* a per-phase breakdown (takeoff, transit, turn, hold, landing; harness/campaigns/phases.py): each phase's
   energy on both sides, its error, and its share of the whole gap, so the cause of a gap shows;
 
 and for the pair, the built-in Diff against the real Diff (mean over the repeats) per input with
@@ -46,8 +46,8 @@ from typing import Any, Callable, Sequence
 from harness.codec import input_to_dict, item_from_dict
 from harness.errors import InputError
 from harness.model import Evaluation, Input, RunResult, Status
-from harness.analysis.phases import PHASES, RunPhases
-from harness.analysis.stats import ErrorSummary, mean_std, median, spearman
+from harness.campaigns.phases import PHASES, RunPhases
+from harness.campaigns.stats import ErrorSummary, mean_std, median, spearman
 
 ITEM_FLOOR_MAH = 1.0          # a mission item whose real segment drew less is left out of the per-item error
 INSTANCES_PER_WORKER = 10     # SITL instances per worker: worker w flies with instance_base + 10 w ...
@@ -154,8 +154,8 @@ def _flight_setup(setup_scenario, spec_a, spec_b):
 
 
 def run_phases_of(ev: Evaluation, home) -> dict[str, Any]:
-    """Each ok side's phase split (harness/analysis/phases.py) from its trace and the mission as it held it."""
-    from harness.analysis.phases import run_phases
+    """Each ok side's phase split (harness/campaigns/phases.py) from its trace and the mission as it held it."""
+    from harness.campaigns.phases import run_phases
 
     out: dict[str, Any] = {}
     for side in SIDES:

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 from harness.errors import InputError
-from harness.analysis.stats import mean_std
+from harness.campaigns.stats import mean_std
 
 INSTANCES_PER_WORKER = 10     # worker w flies with instance_base + 10 w ...
 

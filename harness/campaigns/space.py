@@ -46,7 +46,7 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
-from aircraft.geo import Home, _radii
+from aircraft.geo import Home, earth_radii
 from harness.errors import InputError
 from harness.model import Command, Gust, Input, Mission, MissionItem, Wind
 
@@ -218,7 +218,7 @@ class InputSpace:
         self.block_units = np.array([sum(1 for j in self._block_cols[b] if genes[j].kind == "real")
                                      + (1 if self._cat_tokens[b] else 0) for b in range(self.blocks)], dtype=float)
         self.units = float(self.block_units.sum())
-        rm, rn = _radii(math.radians(home.lat_deg))
+        rm, rn = earth_radii(math.radians(home.lat_deg))
         self._m_per_deg_lat = math.radians(1.0) * rm
         self._m_per_deg_lon = math.radians(1.0) * rn * math.cos(math.radians(home.lat_deg))
 
@@ -638,7 +638,7 @@ class InputSpace:
 
 def path_points(mission: Mission, home: Home) -> np.ndarray:
     """Path of a mission from the ground at home: (P, 3) north, east, up (m); repeated points dropped."""
-    rm, rn = _radii(math.radians(home.lat_deg))
+    rm, rn = earth_radii(math.radians(home.lat_deg))
     mlat = math.radians(1.0) * rm
     mlon = math.radians(1.0) * rn * math.cos(math.radians(home.lat_deg))
     pts: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)]

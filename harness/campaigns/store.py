@@ -152,7 +152,7 @@ CREATE TABLE IF NOT EXISTS fidelity_runs (
     wall_s      REAL NOT NULL,
     log_dir_a   TEXT NOT NULL DEFAULT '',
     log_dir_b   TEXT NOT NULL DEFAULT '',
-    phases      TEXT NOT NULL DEFAULT '{}',   -- JSON {a: RunPhases, b: RunPhases} (harness/analysis/phases.py), ok runs
+    phases      TEXT NOT NULL DEFAULT '{}',   -- JSON {a: RunPhases, b: RunPhases} (harness/campaigns/phases.py), ok runs
     created     TEXT NOT NULL,
     UNIQUE (study_id, idx, pair, repeat)
 )""")

@@ -11,8 +11,8 @@ from typing import Sequence
 
 from harness.errors import InputError
 from harness.families.base import PARAMS_DIR, ControllerSpec, Family, Starter, bridge_command, is_elf_executable
-from harness.flying.processes import fresh_dir
-from harness.station.dialect import MAV_AUTOPILOT_ARDUPILOTMEGA, Dialect
+from harness.families.runfiles import fresh_dir
+from harness.families.dialect import MAV_AUTOPILOT_ARDUPILOTMEGA, Dialect
 
 ARDUCOPTER_PARAMS = PARAMS_DIR / "arducopter-iris.parm"
 ARDUCOPTER_SPEEDUP = 1000.0

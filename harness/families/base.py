@@ -2,13 +2,13 @@
 
 A family is one subclass of :class:`Family` (the pattern of QGroundControl's FirmwarePlugin: one
 plugin per firmware, chosen by name from the SPEC and by HEARTBEAT.autopilot on the wire), registered
-by name in harness/families/__init__.py. What a family holds:
+by name in harness/families/registry.py. What a family holds:
 
 * ``name``, ``builtin`` / ``aliases``: ``builtin:NAME`` SPECs start the built-in ``python -m sitl
   --autopilot BUILTIN`` (physics in-process or through a bridge); None for a family without one;
 * ``kind``, ``link``, ``options``: the SPEC kind of its real binary (``arducopter:PATH``), the physics
   link that binary flies through, and the lower-case SPEC options it takes;
-* ``dialect``: what the ground station needs to drive it (harness/station/dialect.py);
+* ``dialect``: what the ground station needs to drive it (harness/families/dialect.py);
 * ``params_file``: cpsdiff's frame parameters for it (sitl/params/);
 * the readiness rule: ``settle_s`` (through the clock gate the flight starts at this vehicle time)
   on top of the ground station's generic one (3-D fix, home, pre-arm as ``dialect`` reports it);
@@ -27,7 +27,7 @@ from typing import Callable, ClassVar, Sequence
 from aircraft.geo import Home
 from aircraft.wind import Wind
 from harness.errors import InputError
-from harness.station.dialect import Dialect
+from harness.families.dialect import Dialect
 
 PARAMS_DIR = Path(__file__).resolve().parents[2] / "sitl" / "params"
 SHARED_AUTOPILOTS = Path(__file__).resolve().parents[3] / "shared" / "autopilots"
@@ -58,13 +58,13 @@ class ControllerSpec:
         """The physics link this controller flies through ('inprocess' for a plain built-in)."""
         if self.kind == "builtin":
             return self.option("physics", "inprocess") or "inprocess"
-        from harness.families import by_kind
+        from harness.families.registry import by_kind
         return by_kind(self.kind).link or "inprocess"
 
     @property
     def family(self) -> str:
         """The name of its family ('arducopter', 'px4', or a registered one)."""
-        from harness.families import by_builtin, by_kind
+        from harness.families.registry import by_builtin, by_kind
         if self.kind == "builtin":
             fam = by_builtin(self.target)
             return fam.name if fam is not None else self.target

@@ -14,8 +14,8 @@ from typing import Sequence
 
 from harness.errors import InputError
 from harness.families.base import PARAMS_DIR, ControllerSpec, Family, Starter, bridge_command, is_elf_executable
-from harness.flying.processes import fresh_dir, remove_stale_socket
-from harness.station.dialect import MAV_AUTOPILOT_PX4, Dialect
+from harness.families.runfiles import fresh_dir, remove_stale_socket
+from harness.families.dialect import MAV_AUTOPILOT_PX4, Dialect
 
 PX4_PARAMS = PARAMS_DIR / "px4-iris.params"
 # Through the clock gate the flight starts at a fixed time on PX4's clock: seen with the shared
@@ -308,7 +308,7 @@ class Px4(Family):
 
     def events(self, spec: ControllerSpec) -> object:
         """The build's event metadata (its refusals are EVENT messages, not STATUSTEXT)."""
-        from harness.station.px4_events import EventCatalog
+        from harness.families.px4_events import EventCatalog
         return EventCatalog.for_px4_build(px4_build(spec.target)[0])
 
     def ports(self, instance: int) -> tuple[tuple[int, ...], tuple[int, ...]]:

@@ -56,7 +56,8 @@ from aircraft.wind import Wind
 from harness.errors import InputError
 from harness.families import builtin_names, by_builtin, by_kind, families, kinds
 from harness.families.base import SHARED_AUTOPILOTS, ControllerSpec, Starter, bridge_command, builtin_command, number_option
-from harness.flying.processes import Launched, socket_alive, start_process
+from harness.families.runfiles import socket_alive
+from harness.flying.processes import Launched, start_process
 from harness.station.clock import GatedClock
 from harness.station.link import port_free
 

@@ -1,7 +1,7 @@
 """A ground station for one vehicle: readiness, mission upload/download, arming, mission start, watching.
 
 It does what QGroundControl or MAVProxy does, with the mission protocol's timers and retries, and
-nothing that only works on the built-ins: the family-specific parts come from harness/station/dialect.py.
+nothing that only works on the built-ins: the family-specific parts come from harness/families/dialect.py.
 While it watches a flight it feeds the energy integrator from SERVO_OUTPUT_RAW (simulation time),
 records a trace for plots, and asks the watchdog after every batch of messages.
 """
@@ -19,11 +19,11 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from aircraft.geo import Home, ned_from_geodetic
 from harness.station.clock import WallClock
 from harness.families import dialect_for
-from harness.station.dialect import Dialect
+from harness.families.dialect import Dialect
 from harness.station.energy import EnergyIntegrator, EnergyModel
 from harness.station.link import Link
 from harness.model import Command, MissionItem, Status
-from harness.station.px4_events import EVENT_MSG_ID, EventCatalog, decode as decode_event, payload_of
+from harness.families.px4_events import EVENT_MSG_ID, EventCatalog, decode as decode_event, payload_of
 from harness.station.telemetry import TraceBuilder
 
 FRAME_GLOBAL = 0
