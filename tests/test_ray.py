@@ -196,8 +196,10 @@ def test_a_killed_worker_is_retried_and_its_evaluation_stored_once(local_db, loc
 
 # -- without a cluster -----------------------------------------------------------------------------
 def test_instances_are_held_per_node_by_locks_that_die_with_their_holder(tmp_path):
-    a = NodeInstancePool(460, 465, str(tmp_path), wait_s=0.5)
-    b = NodeInstancePool(460, 465, str(tmp_path), wait_s=0.5)
+    # instances 192..197: no flying test uses them (a PX4 flown on 460 by test_logs leaves its TCP port
+    # in TIME_WAIT for a minute, and the pool rightly skips an instance whose ports are taken)
+    a = NodeInstancePool(192, 197, str(tmp_path), wait_s=0.5)
+    b = NodeInstancePool(192, 197, str(tmp_path), wait_s=0.5)
     ia = [a.take(), a.take()]
     ib = [b.take(), b.take()]
     assert len(set(ia + ib)) == 4
@@ -205,19 +207,19 @@ def test_instances_are_held_per_node_by_locks_that_die_with_their_holder(tmp_pat
     assert b.take() in ia                                   # released instances are free again
     b.release()
     code = ("import sys, time; sys.path.insert(0, %r); from harness.executor_ray import NodeInstancePool; "
-            "p = NodeInstancePool(460, 461, %r); print(p.take(), p.take(), flush=True); time.sleep(60)"
+            "p = NodeInstancePool(192, 193, %r); print(p.take(), p.take(), flush=True); time.sleep(60)"
             % (str(REPO), str(tmp_path)))
     holder = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE)
     try:
-        assert holder.stdout.readline().split() == [b"460", b"461"]
-        c = NodeInstancePool(460, 462, str(tmp_path), wait_s=0.3)
+        assert holder.stdout.readline().split() == [b"192", b"193"]
+        c = NodeInstancePool(192, 194, str(tmp_path), wait_s=0.3)
         with pytest.raises(RuntimeError, match="no 2 free SITL instances"):
-            c.reserve(2)                                    # only 462 is free: all or nothing
+            c.reserve(2)                                    # only 194 is free: all or nothing
         assert c.held == []
         holder.kill()
         holder.wait()
-        assert c.reserve(2) == [460, 461]                   # the kernel dropped the dead holder's locks
-        assert (c.take(), c.take(), c.take()) == (460, 461, 462)
+        assert c.reserve(2) == [192, 193]                   # the kernel dropped the dead holder's locks
+        assert (c.take(), c.take(), c.take()) == (192, 193, 194)
         c.release()
     finally:
         holder.kill()
