@@ -123,35 +123,42 @@ def _smoke_pair(Figure) -> Iterator:
     yield Figure("pair.smoke_wall_s_fresh", min(walls["fresh"]), "s")
 
 
-def _fixed_cost(Figure) -> Iterator:
-    """Per built-in: launch -> armed and disarm -> every process ended, warm and fresh, best of ROUNDS."""
-    from harness.flying.launch import InstancePool, parse_spec
-    from harness.model import Input
+def smoke_fixed_cost(spec_text: str, log_dir: str, instance: int, warm=None) -> tuple[float, float]:
+    """(launch -> armed, disarm -> every process ended) in wall s, flying smoke.yaml once (`warm`: a WarmPool)."""
+    from harness.flying.launch import parse_spec
     from harness.flying.run import fly_one
-    from harness.flying.warm import WarmPool
+    from harness.model import Input, Status
 
     sc, mission, opts = _smoke_opts()
+    marks: dict[str, float] = {}
+    armed = [False]
+
+    def listener(m) -> None:
+        if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1 and m.type not in (6, 18):
+            now = bool(m.base_mode & 128)
+            if now and "armed" not in marks:
+                marks["armed"] = time.perf_counter()
+            if armed[0] and not now and "disarmed" not in marks:
+                marks["disarmed"] = time.perf_counter()
+            armed[0] = now
+    t0 = time.perf_counter()
+    flight = fly_one(parse_spec(spec_text), Input(mission), sc.home, opts, log_dir, instance, listener=listener,
+                     warm=warm)
+    t_end = time.perf_counter()
+    if flight.result.status is not Status.OK or "armed" not in marks or "disarmed" not in marks:
+        raise RuntimeError(f"{spec_text}: the smoke flight ended {flight.result.status.value}: {flight.result.reason}")
+    return marks["armed"] - t0, t_end - marks["disarmed"]
+
+
+def _fixed_cost(Figure) -> Iterator:
+    """Per built-in: launch -> armed and disarm -> every process ended, warm and fresh, best of ROUNDS."""
+    from harness.flying.launch import InstancePool
+    from harness.flying.warm import WarmPool
+
     pool = InstancePool(start=450, count=40)
 
     def one(name: str, warm, log_dir: str) -> tuple[float, float]:
-        marks: dict[str, float] = {}
-        armed = [False]
-
-        def listener(m) -> None:
-            if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1 and m.type not in (6, 18):
-                now = bool(m.base_mode & 128)
-                if now and "armed" not in marks:
-                    marks["armed"] = time.perf_counter()
-                if armed[0] and not now and "disarmed" not in marks:
-                    marks["disarmed"] = time.perf_counter()
-                armed[0] = now
-        t0 = time.perf_counter()
-        fly_one(parse_spec(f"builtin:{name}"), Input(mission), sc.home, opts, log_dir, pool.take(),
-                listener=listener, warm=warm)
-        t1 = time.perf_counter()
-        if "armed" not in marks or "disarmed" not in marks:
-            raise RuntimeError(f"builtin:{name}: the smoke flight did not arm and disarm")
-        return marks["armed"] - t0, t1 - marks["disarmed"]
+        return smoke_fixed_cost(f"builtin:{name}", log_dir, pool.take(), warm)
 
     with WarmPool() as warm, tempfile.TemporaryDirectory() as tmp:
         one("arducopter", warm, os.path.join(tmp, "start"))

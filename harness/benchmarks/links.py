@@ -327,39 +327,6 @@ def _alternate(kinds: dict[str, Callable[[str], Idle]], tmp: str) -> dict[str, I
     return {k: _best(v) for k, v in runs.items()}
 
 
-def _fixed_cost(spec_text: str, log_dir: str, instance: int) -> tuple[float, float]:
-    """(launch -> armed, disarm -> all processes ended) in wall seconds, flying smoke.yaml once."""
-    from harness.config import load_scenario
-    from harness.flying.launch import parse_spec
-    from harness.model import Input, Status
-    from harness.flying.run import RunOptions, fly_one
-
-    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    sc = load_scenario(os.path.join(root, "scenarios", "smoke.yaml"))
-    mission = sc.mission("smoke")
-    marks: dict[str, float] = {}
-    armed = [False]
-
-    def listener(m) -> None:
-        if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1 and m.type not in (6, 18):
-            now = bool(m.base_mode & 128)
-            if now and "armed" not in marks:
-                marks["armed"] = time.monotonic()
-            if armed[0] and not now and "disarmed" not in marks:
-                marks["disarmed"] = time.monotonic()
-            armed[0] = now
-
-    budgets = sc.budgets.to_watchdog(mission, sc.home)
-    opts = RunOptions(budgets=budgets, energy=sc.energy, fence=sc.fence.to_watchdog(), seed=sc.seed,
-                      native_logs=False)
-    t0 = time.monotonic()
-    flight = fly_one(parse_spec(spec_text), Input(mission), sc.home, opts, log_dir, instance, listener=listener)
-    t_end = time.monotonic()
-    if flight.result.status is not Status.OK or "disarmed" not in marks:
-        raise RuntimeError(f"{spec_text}: the smoke flight ended {flight.result.status.value}: {flight.result.reason}")
-    return marks["armed"] - t0, t_end - marks["disarmed"]
-
-
 def _campaign_rate(scenario_file: str, specs: tuple[str, str] | None, workers: int, db: str) -> float:
     """Evaluations per minute of a CAMPAIGN_EVALS random campaign (seed 1) on the paper's input space."""
     from harness.campaigns.campaign import run_campaign
@@ -374,6 +341,7 @@ def _campaign_rate(scenario_file: str, specs: tuple[str, str] | None, workers: i
 
 def real_autopilots() -> Iterator["Figure"]:
     """The real binaries: real-time factors and costs (new next to old), fixed cost per run, a real campaign's rate."""
+    from harness.benchmarks.flight import smoke_fixed_cost
     from harness.benchmarks.registry import Figure
     from harness.flying.launch import real_autopilot
 
@@ -384,7 +352,7 @@ def real_autopilots() -> Iterator["Figure"]:
         with tempfile.TemporaryDirectory(prefix="cpsdiff-bench-") as tmp:
             flight = _flight_rtf(f"arducopter:{ac}", os.path.join(tmp, "flight"))
             flight_stock = _flight_rtf(f"arducopter:{ac}", os.path.join(tmp, "flight-stock"), native_logs=True)
-            start, stop = _fixed_cost(f"arducopter:{ac}", os.path.join(tmp, "cost"), 250)
+            start, stop = smoke_fixed_cost(f"arducopter:{ac}", os.path.join(tmp, "cost"), 250)
             idle = _alternate({
                 "bridge": lambda d: _arducopter_idle(ac, d, "float32"),
                 "bridge_old": lambda d: _arducopter_idle(ac, d, "exact"),
@@ -397,7 +365,7 @@ def real_autopilots() -> Iterator["Figure"]:
         with tempfile.TemporaryDirectory(prefix="cpsdiff-bench-") as tmp:
             flight = _flight_rtf(f"px4:{px4}", os.path.join(tmp, "flight"))
             flight_stock = _flight_rtf(f"px4:{px4}?mavlink=stock", os.path.join(tmp, "flight-stock"), native_logs=True)
-            start, stop = _fixed_cost(f"px4:{px4}", os.path.join(tmp, "cost"), 251)
+            start, stop = smoke_fixed_cost(f"px4:{px4}", os.path.join(tmp, "cost"), 251)
             idle = _alternate({
                 "bridge": lambda d: _px4_idle(px4, d, "struct"),
                 "bridge_old": lambda d: _px4_idle(px4, d, "pymavlink"),
