@@ -17,7 +17,6 @@ harness (its parent) and takes its children with it.
 from __future__ import annotations
 
 import argparse
-import ctypes
 import errno
 import importlib
 import json
@@ -28,22 +27,15 @@ import socket
 import sys
 import traceback
 
+from sitl.parent_death import die_with_parent
+
 # The modules a child may run, and the function called with its arguments (what `python -m M` runs).
 ENTRY_POINTS = {"sitl": "sitl.cli:main", "aircraft.bridge": "aircraft.bridge:main"}
 # Imported up front: what the entry points import when they run (the cost a fork saves).
 WARM_IMPORTS = ("sitl.process", "sitl.arducopter", "sitl.px4", "sitl.server", "sitl.physics_client",
                 "aircraft.vehicle", "aircraft.sensors", "sitl.estimator", "aircraft.bridge",
                 "aircraft.links.ardupilot_json", "aircraft.links.px4_hil")
-PR_SET_PDEATHSIG = 1
 READY = "cpsdiff-forkserver: ready"
-
-
-def _die_with_parent(sig: int) -> None:
-    """The kernel sends `sig` to this process when the thread that forked it ends."""
-    try:
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, sig)
-    except (OSError, AttributeError):
-        pass
 
 
 class ForkServer:
@@ -161,7 +153,7 @@ class ForkServer:
             os.close(self.wake_r)
             os.close(self.wake_w)
             os.setsid()                                   # its own process group: the harness signals it
-            _die_with_parent(signal.SIGKILL)
+            die_with_parent(signal.SIGKILL)
             if os.getppid() != server_pid:
                 os._exit(1)
             null = os.open(os.devnull, os.O_RDONLY)

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import abc
 import concurrent.futures as cf
-import ctypes
 import multiprocessing as mp
 import os
 import signal
@@ -35,6 +34,7 @@ from aircraft.geo import Home
 from harness.station.energy import EnergyModel
 from harness.flying.launch import ControllerSpec, InstancePool
 from harness.model import Evaluation, Input, RunResult, Status
+from sitl.parent_death import die_with_parent
 
 INSTANCES_PER_WORKER = 40
 MAX_INSTANCE = 500          # sitl.ports: instance numbers 0..500
@@ -143,15 +143,6 @@ _WARM = None                 # this worker's harness.flying.warm.WarmPool, made 
 _IN_TASK = False
 
 
-def _die_with_parent() -> None:
-    """Ask Linux to send SIGTERM to this process when its parent dies (no-op elsewhere)."""
-    try:
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        libc.prctl(1, signal.SIGTERM)          # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-
-
 STOP_GRACE_S = 8.0   # after SIGTERM, a worker's flight has this long to unwind before it is cut short
 
 
@@ -194,7 +185,7 @@ def _on_sigterm(signum, frame):
 
 def _worker_init(slots, instance_base: int, per_worker: int, parent: int) -> None:
     global _POOL
-    _die_with_parent()
+    die_with_parent(signal.SIGTERM)
     if os.getppid() != parent:                 # the parent died before prctl took effect
         os._exit(1)
     signal.signal(signal.SIGTERM, _on_sigterm)

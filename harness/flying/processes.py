@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 from harness.families.runfiles import remove_stale_socket
 from harness.station.clock import WallClock
+from sitl.parent_death import die_with_parent
 
 
 @dataclass
@@ -85,15 +86,6 @@ class Launched:
 SETPRIV = shutil.which("setpriv")
 
 
-def _die_with_parent(sig: int) -> None:
-    """In the child before exec: PR_SET_PDEATHSIG (fallback when util-linux's setpriv is missing)."""
-    import ctypes
-    try:
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, sig)
-    except (OSError, AttributeError):
-        pass
-
-
 def start_process(cmd: list[str], log_dir: str, name: str, cwd: str | None = None,
            env: dict[str, str] | None = None, death_signal: str = "KILL") -> subprocess.Popen:
     """Start one process in its own session, logs in log_dir, ended by the kernel if its parent dies.
@@ -110,7 +102,7 @@ def start_process(cmd: list[str], log_dir: str, name: str, cwd: str | None = Non
         cmd = [SETPRIV, f"--pdeathsig={death_signal}", "--", *cmd]
     else:
         sig = getattr(signal, f"SIG{death_signal}")
-        preexec = lambda: _die_with_parent(sig)      # noqa: E731
+        preexec = lambda: die_with_parent(sig)       # noqa: E731
     try:
         return subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=out, stderr=err, start_new_session=True,
                                 cwd=cwd or log_dir, env=env, preexec_fn=preexec)
