@@ -7,6 +7,7 @@ flight) costs no evaluation and leaves no process behind.
 """
 from __future__ import annotations
 
+import json
 import os
 import signal
 import sqlite3
@@ -14,7 +15,6 @@ import sys
 import time
 
 import numpy as np
-import pytest
 
 from harness.campaigns.campaign import run_campaign
 from harness.config import load_scenario
@@ -125,8 +125,6 @@ def _rows(db: str) -> list[tuple]:
                            "ORDER BY idx").fetchall()
     finally:
         con.close()
-    import json
-
     def strip(side: str) -> dict:
         d = json.loads(side)
         d.pop("wall_s", None)
@@ -135,13 +133,12 @@ def _rows(db: str) -> list[tuple]:
     return [(i, inp, seed, strip(a), strip(b), sa, sb, diff) for i, inp, seed, a, b, sa, sb, diff in rows]
 
 
-@pytest.mark.parametrize("workers", [2])
-def test_a_warm_campaign_gives_the_evaluations_of_a_fresh_one(tmp_path, workers):
+def test_a_warm_campaign_gives_the_evaluations_of_a_fresh_one(tmp_path):
     sc = load_scenario(os.path.join(ROOT, "scenarios", "paper.yaml"))
     dbs = {}
     for warm in (True, False):
         db = str(tmp_path / f"{'warm' if warm else 'fresh'}.db")
-        s = run_campaign(sc, "random", 4, 3, db, workers=workers, instance_base=0, progress=lambda p: None,
+        s = run_campaign(sc, "random", 4, 3, db, workers=2, instance_base=0, progress=lambda p: None,
                          warm=warm, instances_per_worker=4)
         assert s.new == 4
         dbs[warm] = _rows(db)

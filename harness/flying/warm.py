@@ -22,8 +22,9 @@ import threading
 import time
 
 from harness.flying.processes import start_process
+from sitl.forkserver import ENTRY_POINTS, READY
 
-SERVED_MODULES = ("sitl", "aircraft.bridge")
+SERVED_MODULES = tuple(ENTRY_POINTS)      # the modules the server forks (`python -m M` command lines)
 START_TIMEOUT_S = 30.0
 
 
@@ -93,7 +94,6 @@ class WarmPool:
         self._lock = threading.Lock()
         self._proc: subprocess.Popen | None = None
         self._name = ""
-        self._keeper: threading.Thread | None = None
         self._closed = threading.Event()
         self.starts = 0                # how many times a server was started (1 unless one died)
         self.spawned = 0
@@ -133,8 +133,7 @@ class WarmPool:
             while proc is not None and not self._closed.wait(0.5) and proc.poll() is None:
                 pass
 
-        self._keeper = threading.Thread(target=keep, name="cpsdiff-warm-keeper", daemon=True)
-        self._keeper.start()
+        threading.Thread(target=keep, name="cpsdiff-warm-keeper", daemon=True).start()
         ready.wait()
         if "error" in started:
             raise WarmUnavailable(f"could not start the fork server: {started['error']}")
@@ -146,7 +145,7 @@ class WarmPool:
                 raise WarmUnavailable(f"the fork server exited with code {self._proc.returncode} (see {out})")
             try:
                 with open(out) as f:
-                    if "ready" in f.read():
+                    if READY in f.read():
                         return
             except OSError:
                 pass
