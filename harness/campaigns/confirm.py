@@ -239,6 +239,24 @@ def search_campaigns(store, key: str | None) -> list:
     return [c for c in store.campaigns() if c.algorithm != MINIMIZE_ALGORITHM]
 
 
+def campaigns_of_args(args: argparse.Namespace) -> tuple[Path, list]:
+    """The store and its campaigns that `cpsdiff confirm` / `cpsdiff promote` work on, after checking
+    --workers, --instance-base and the store (InputError naming the flag or the file)."""
+    from harness.campaigns.store import Store
+
+    db = Path(args.db)
+    check_store_path(db)
+    if args.workers < 1:
+        raise InputError(f"--workers: must be at least 1, got {args.workers}")
+    if args.instance_base < 0:
+        raise InputError(f"--instance-base: must be 0 or more, got {args.instance_base}")
+    with Store(db) as store:
+        camps = search_campaigns(store, args.campaign)
+    if not camps:
+        raise InputError.at(db, "campaigns", "no search campaign stored")
+    return db, camps
+
+
 def format_findings(found: list[Finding]) -> str:
     """A table: campaign, evaluation, search Diff, re-flown mean, std, min, max, failures."""
     if not found:
@@ -286,18 +304,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def cli_main(args: argparse.Namespace) -> int:
     """`cpsdiff confirm`."""
-    from harness.campaigns.store import Store
-
-    db = Path(args.db)
-    check_store_path(db)
-    if args.workers < 1:
-        raise InputError(f"--workers: must be at least 1, got {args.workers}")
-    if args.instance_base < 0:
-        raise InputError(f"--instance-base: must be 0 or more, got {args.instance_base}")
-    with Store(db) as store:
-        camps = search_campaigns(store, args.campaign)
-    if not camps:
-        raise InputError.at(db, "campaigns", "no search campaign stored")
+    db, camps = campaigns_of_args(args)
     found: list[Finding] = []
     for camp in camps:
         found += confirm_campaign(db, camp.id, args.top_k, args.repeats, workers=args.workers,

@@ -287,21 +287,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def cli_main(args: argparse.Namespace) -> int:
     """`cpsdiff promote`."""
-    from pathlib import Path
+    from harness.campaigns.confirm import campaigns_of_args
 
-    from harness.campaigns.confirm import check_store_path, search_campaigns
-    from harness.campaigns.store import Store
-
-    db = Path(args.db)
-    check_store_path(db)
-    if args.workers < 1:
-        raise InputError(f"--workers: must be at least 1, got {args.workers}")
-    if args.instance_base < 0:
-        raise InputError(f"--instance-base: must be 0 or more, got {args.instance_base}")
-    with Store(db) as store:
-        camps = search_campaigns(store, args.campaign)
-    if not camps:
-        raise InputError.at(db, "campaigns", "no search campaign stored")
+    db, camps = campaigns_of_args(args)
     found: list[Promoted] = []
     try:
         for camp in camps:
