@@ -94,8 +94,7 @@ def fly_one(spec: ControllerSpec, inp: Input, home: Home, opts: RunOptions, log_
     for attempt in range(START_ATTEMPTS):
         try:
             flight = _fly_one(spec, inp, home, opts, log_dir, instance, stop, listener, via, warm)
-            if warm is not None and flight.result.status is Status.DIED and flight.warm_lost \
-                    and not (stop is not None and stop.is_set()):
+            if flight.warm_lost and flight.result.status is Status.DIED and not (stop is not None and stop.is_set()):
                 shutil.rmtree(log_dir, ignore_errors=True)
                 flight = _fly_one(spec, inp, home, opts, log_dir, instance, stop, listener, via, None)
             return flight
