@@ -282,7 +282,8 @@ def build_mission(home: Home, steps: typing.Sequence[Step], name: str = "") -> M
     """Mission items from steps, one item per step: north/east to lat/lon around home, HOVER to
     WAYPOINT + hold, LAND in place.
 
-    TAKEOFF and LAND carry the position the vehicle is at (PX4 needs one; ArduPilot ignores it).
+    TAKEOFF and LAND carry the position the vehicle is at (PX4 needs one; ArduPilot ignores TAKEOFF's,
+    and the ArduPilot dialect sends a LAND in place as its "land here", harness/families/dialect.py).
     Only converts: whether the mission can be flown is `mission_problem`'s to say (the Scenario
     checks every named mission when it is loaded).
     """

@@ -571,9 +571,7 @@ class ArduCopterStack:
         it = self._items[j]
         if it.command in (CMD_WAYPOINT, CMD_LOITER_TIME) and it.has_position:
             return (it.north_m, it.east_m, -it.up_m)
-        if it.command == CMD_LAND and it.has_position:
-            return (it.north_m, it.east_m, self._items[i].up_m * -1.0)
-        return None
+        return None          # ArduCopter stops before LAND, RTL and TAKEOFF (ModeAuto::set_next_wp)
 
     def _cmd_done(self) -> None:
         it = self._items[self._idx]

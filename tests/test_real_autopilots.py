@@ -104,7 +104,8 @@ def test_real_arducopter_against_real_px4_smoke_three_flights(tmp_path):
     assert d["diff_n"] == 3 and d["diff_std"] is not None
     # ArduCopter draws more on this mission (slower landing), by 10 to 60 % (measured 22-33 %)
     assert 0.10 < d["diff_mean"] < 0.60, d["diff_mean"]
-    assert d["diff_std"] < 0.10, d["diff_std"]
+    # five flights: 0.08 points (2.1 points while a LAND in place was sent to ArduCopter with a position)
+    assert d["diff_std"] < 0.01, d["diff_std"]
     print(f"\nsmoke, real ArduCopter vs real PX4, 3 flights: Diff {d['diff_mean'] * 100:.2f} % "
           f"+- {d['diff_std'] * 100:.2f} points; A {d['a_consumed_mah_mean']:.1f} +- {d['a_consumed_mah_std']:.1f} mAh, "
           f"B {d['b_consumed_mah_mean']:.1f} +- {d['b_consumed_mah_std']:.1f} mAh")

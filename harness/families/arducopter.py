@@ -29,7 +29,7 @@ ARDUPILOT = Dialect(
     modes={"STABILIZE": (0, 0), "ACRO": (1, 0), "ALT_HOLD": (2, 0), "AUTO": (3, 0), "GUIDED": (4, 0),
            "LOITER": (5, 0), "RTL": (6, 0), "CIRCLE": (7, 0), "LAND": (9, 0), "POSHOLD": (16, 0),
            "BRAKE": (17, 0), "SMART_RTL": (21, 0)},
-    storage="ardupilot",
+    storage="ardupilot", land_here_as_zero=True,
 )
 
 # where an ArduCopter SITL binary sits below a folder a user may give: the binary's folder, the

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import Sequence
 
 import numpy as np
 
@@ -30,6 +31,7 @@ class Dialect:
     prearm_health_only: bool = False     # PX4 sets SYS_STATUS' pre-arm health bit without its present bit
     param_bytewise: bool = False         # PX4 puts an integer parameter's bits in PARAM_VALUE's float (ArduPilot casts)
     mode_layout: str = "custom"          # HEARTBEAT custom_mode: "custom" (the mode number) or "px4" (main, sub bytes)
+    land_here_as_zero: bool = False      # ArduPilot: LAND at lat = lon = 0 lands where it is (one with a position flies there first)
 
     def held(self, item: MissionItem) -> MissionItem:
         """The item as this family stores (and flies) it: what a read-back returns and what is flown.
@@ -53,6 +55,44 @@ class Dialect:
             alt = float(alt32)
             p1 = float(np.float32(p1))
         return replace(item, lat_deg=lat, lon_deg=lon, alt_m=alt, param1=p1)
+
+    def held_mission(self, items: Sequence[MissionItem]) -> tuple[MissionItem, ...]:
+        """The mission as this family holds it (`held` per item), a LAND "here" (0, 0) given the
+        position it lands at: the one of the item before it, as a read-back decodes it."""
+        out: list[MissionItem] = []
+        for it in items:
+            h = self.held(it)
+            if self.land_here_as_zero and h.command == Command.LAND and h.lat_deg == 0.0 and h.lon_deg == 0.0:
+                here = _position_before(out, len(out))
+                if here is not None:
+                    h = replace(h, lat_deg=here[0], lon_deg=here[1])
+            out.append(h)
+        return tuple(out)
+
+    def wire_position(self, items: Sequence[MissionItem], index: int) -> tuple[int, int]:
+        """Latitude and longitude (degE7) item `index` is sent with.
+
+        ArduPilot's LAND with a position first flies to it at the current altitude and descends once
+        it counts as reached, which takes 0.5-2.5 s that vary run to run even when the position is
+        where the vehicle already is (real ArduCopter, smoke.yaml: 300.6-312.7 mAh); a LAND at the
+        position of the item before it is therefore sent as ArduPilot's own "land here", (0, 0).
+        """
+        it = items[index]
+        lat, lon = int(round(it.lat_deg * 1e7)), int(round(it.lon_deg * 1e7))
+        if self.land_here_as_zero and it.command == Command.LAND and (lat, lon) != (0, 0):
+            before = _position_before(items, index)
+            if before is not None and (int(round(before[0] * 1e7)), int(round(before[1] * 1e7))) == (lat, lon):
+                return 0, 0
+        return lat, lon
+
+    def read_position(self, decoded: Sequence[MissionItem], command: int, lat: float, lon: float) -> tuple[float, float]:
+        """Position of a read-back item (after the items `decoded` before it): a LAND "here" at
+        ArduPilot is given the position of the item before it, as `held_mission` does."""
+        if self.land_here_as_zero and command == Command.LAND and lat == 0.0 and lon == 0.0:
+            here = _position_before(decoded, len(decoded))
+            if here is not None:
+                return here
+        return lat, lon
 
     def mode_name(self, custom_mode: int) -> str:
         """Name of a HEARTBEAT custom_mode in this family ('?N' if unknown)."""
@@ -80,3 +120,17 @@ class Dialect:
         """Mission item index of a wire seq (-1 for ArduPilot's home item)."""
         return seq - 1 if self.home_is_item0 else seq
 
+
+
+_POSITIONED = (Command.TAKEOFF, Command.WAYPOINT, Command.LOITER_TIME, Command.LAND)
+
+
+def _position_before(items: Sequence[MissionItem], index: int) -> tuple[float, float] | None:
+    """Latitude and longitude of the last item before `index` that has a position (None if none):
+    where the vehicle is when item `index` begins."""
+    for it in reversed(items[:index]):
+        if it.command == Command.RETURN_TO_LAUNCH:
+            return None                  # where RTL ends is not an item's position
+        if it.command in _POSITIONED and (it.lat_deg != 0.0 or it.lon_deg != 0.0):
+            return it.lat_deg, it.lon_deg
+    return None

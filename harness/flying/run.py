@@ -140,7 +140,7 @@ def _fly_one(spec: ControllerSpec, inp: Input, home: Home, opts: RunOptions, log
         if opts.verify_upload:
             held = gcs.verify(inp.mission.items, home)
         else:
-            held = tuple(gcs.dialect.held(it) for it in inp.mission.items)
+            held = gcs.dialect.held_mission(inp.mission.items)
         held_items = [item_to_dict(it) for it in held]
         gcs.start_mission(launched.settle_s)
         gcs.watch()

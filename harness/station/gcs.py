@@ -103,8 +103,7 @@ def mission_messages(items: Sequence[MissionItem], home: Home, dialect: Dialect,
         frame = FRAME_MISSION if it.command == Command.DO_CHANGE_SPEED else FRAME_GLOBAL_RELATIVE_ALT_INT
         out.append(mavlink.MAVLink_mission_item_int_message(
             ts, tc, seq, frame, int(it.command), 1 if seq == 0 else 0, 1,
-            it.param1, it.param2, it.param3, it.param4,
-            int(round(it.lat_deg * 1e7)), int(round(it.lon_deg * 1e7)), float(it.alt_m), 0))
+            it.param1, it.param2, it.param3, it.param4, *dialect.wire_position(items, i), float(it.alt_m), 0))
     return out
 
 
@@ -579,7 +578,7 @@ class GroundStation:
         assert self.dialect is not None
         got = self.download()
         held = items_from_download(got, self.dialect, home)
-        expect = [self.dialect.held(it) for it in items]
+        expect = self.dialect.held_mission(items)
         if len(held) != len(expect):
             raise FlightError(Status.ERROR, f"mission read back has {len(held)} items, uploaded {len(expect)}")
         for i, (e, g) in enumerate(zip(expect, held)):
@@ -666,6 +665,7 @@ def items_from_download(msgs: Sequence, dialect: Dialect, home: Home) -> list[Mi
         else:
             lat, lon = float(m.x), float(m.y)
         alt = float(m.z) - home.alt_m if m.frame in (FRAME_GLOBAL, 5) else float(m.z)
+        lat, lon = dialect.read_position(out, int(m.command), lat, lon)
         out.append(MissionItem(int(m.command), lat, lon, alt, float(m.param1), float(m.param2),
                                float(m.param3), float(m.param4)))
     return out
