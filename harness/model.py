@@ -96,9 +96,9 @@ class RunResult:
     reason: str = ""
     consumed_mah: float = 0.0
     pack_pct: float = 0.0
-    flight_time_s: float = 0.0
+    flight_time_s: float = 0.0          # motor-on time in the flight window: a motor above pwm_min
     distance_m: float = 0.0
-    mean_current_a: float = 0.0
+    mean_current_a: float = 0.0         # consumed charge / flight_time_s
     peak_current_a: float = 0.0
     per_item_mah: list[float] = field(default_factory=list)
     sample_gaps: int = 0

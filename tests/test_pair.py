@@ -10,6 +10,7 @@ import threading
 import time
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from harness.config import load_scenario
@@ -61,6 +62,10 @@ def test_fig3_missions_paired(tmp_path):
             assert r.peak_current_a > r.mean_current_a
             trace = load_trace(os.path.join(r.log_dir, "trace.npz"))
             assert len(trace) == r.samples
+            # flight time: the motors' on-time (a motor above PWM 1000), each interval after such a sample
+            on = trace.pwm.max(axis=1) > 1000
+            assert r.flight_time_s == pytest.approx(float(np.diff(trace.t_s)[on[:-1]].sum()), abs=1e-6)
+            assert r.flight_time_s <= float(trace.t_s[-1] - trace.t_s[0]) + 1e-9
             assert os.path.getsize(os.path.join(r.log_dir, "flight.tlog")) > 10_000
             table.append(f"{name:<10} {r.controller:<20} {r.consumed_mah:8.1f} mAh {r.flight_time_s:7.1f} s "
                          f"{r.distance_m:6.0f} m")

@@ -50,13 +50,15 @@ def _cli(*args: str, timeout: float = 900.0, **kw) -> subprocess.CompletedProces
     return subprocess.run([*CPSDIFF, *args], cwd=REPO, capture_output=True, text=True, timeout=timeout, **kw)
 
 
-def _heartbeat_span(tlog: str) -> tuple[float, float]:
-    """(armed, disarmed) times on the vehicle clock: the latest SERVO_OUTPUT_RAW time before the first
-    armed HEARTBEAT and before the disarmed one after it (how a ground station reading the log sees it)."""
+def _heartbeat_span(tlog: str) -> tuple[float, float, float]:
+    """(armed, disarmed, motor-on) on the vehicle clock: the latest SERVO_OUTPUT_RAW time before the
+    first armed HEARTBEAT and before the disarmed one after it (how a ground station reading the log
+    sees it), and the time a motor was above PWM 1000 (each interval after a sample with one)."""
     from pymavlink import mavutil
 
     m = mavutil.mavlink_connection(tlog, dialect="ardupilotmega")
     clock, armed_at, disarmed_at, armed = 0.0, None, None, False
+    on_s, last = 0.0, None
     while True:
         msg = m.recv_match()
         if msg is None:
@@ -65,7 +67,12 @@ def _heartbeat_span(tlog: str) -> tuple[float, float]:
             continue
         t = msg.get_type()
         if t == "SERVO_OUTPUT_RAW":
-            clock = max(clock, msg.time_usec / 1e6)
+            now_s = msg.time_usec / 1e6
+            if last is not None and last[1] and now_s > last[0] and disarmed_at is None:
+                on_s += now_s - last[0]
+            if last is None or now_s > last[0]:
+                last = (now_s, max(msg.servo1_raw, msg.servo2_raw, msg.servo3_raw, msg.servo4_raw) > 1000)
+            clock = max(clock, now_s)
         elif t == "HEARTBEAT" and msg.get_srcComponent() == 1:
             now = bool(msg.base_mode & 128)
             if now and not armed and armed_at is None:
@@ -74,15 +81,18 @@ def _heartbeat_span(tlog: str) -> tuple[float, float]:
                 disarmed_at = clock
             armed = now
     assert armed_at is not None and disarmed_at is not None, f"{tlog}: no armed .. disarmed HEARTBEATs"
-    return armed_at, disarmed_at
+    return armed_at, disarmed_at, on_s
 
 
 def _check_run(side: dict, tlog: str) -> None:
     assert side["status"] == "ok", (side["controller"], side["status"], side["reason"])
-    armed, disarmed = _heartbeat_span(tlog)
-    # the window opens at the accepted arm command or the armed HEARTBEAT (1 Hz), closes at the
-    # disarm HEARTBEAT: within one HEARTBEAT period plus one SERVO_OUTPUT_RAW period of the span
-    assert side["flight_time_s"] == pytest.approx(disarmed - armed, abs=1.05), (side["flight_time_s"], armed, disarmed)
+    armed, disarmed, motor_on = _heartbeat_span(tlog)
+    # the flight time is the motors' on-time inside the window, which opens at the accepted arm
+    # command or the armed HEARTBEAT (1 Hz) and closes at the disarm HEARTBEAT: within a few samples
+    # of the log's own on-time (PX4 spins up as it accepts MISSION_START, before the window opens on
+    # its acknowledgement), and never more than the span (ArduCopter spins 2 s after arming)
+    assert side["flight_time_s"] == pytest.approx(motor_on, abs=0.15), (side["flight_time_s"], motor_on)
+    assert side["flight_time_s"] <= disarmed - armed + 1.05, (side["flight_time_s"], armed, disarmed)
     assert side["mean_current_a"] == pytest.approx(side["consumed_mah"] * 3.6 / side["flight_time_s"], rel=1e-6)
     assert 15.0 < side["mean_current_a"] < 40.0, side["mean_current_a"]      # an IRIS+ flying, not idling
     assert side["sample_gaps"] == 0

@@ -170,8 +170,11 @@ def _fly_one(spec: ControllerSpec, inp: Input, home: Home, opts: RunOptions, log
         trace = gcs.trace.build()
         result.consumed_mah = summary.consumed_mah
         result.pack_pct = summary.pack_pct
-        result.flight_time_s = summary.duration_s
-        result.mean_current_a = summary.mean_current_a
+        # The motors' own on-time, to the sample (50 Hz): the window's HEARTBEAT ends are 1 Hz, so
+        # its span depends on their phase (real PX4: 33.64 / 34.56 s for the same flight), and it
+        # includes ArduCopter's 2 s arming delay at PWM 1000.
+        result.flight_time_s = summary.flight_time_s
+        result.mean_current_a = summary.consumed_mah * 3.6 / summary.flight_time_s if summary.flight_time_s > 0 else 0.0
         result.peak_current_a = summary.peak_current_a
         result.per_item_mah = list(summary.per_item_mah)
         result.sample_gaps = summary.gaps
