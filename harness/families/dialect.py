@@ -62,11 +62,8 @@ class Dialect:
         out: list[MissionItem] = []
         for it in items:
             h = self.held(it)
-            if self.land_here_as_zero and h.command == Command.LAND and h.lat_deg == 0.0 and h.lon_deg == 0.0:
-                here = _position_before(out, len(out))
-                if here is not None:
-                    h = replace(h, lat_deg=here[0], lon_deg=here[1])
-            out.append(h)
+            lat, lon = self.read_position(out, h.command, h.lat_deg, h.lon_deg)
+            out.append(replace(h, lat_deg=lat, lon_deg=lon))
         return tuple(out)
 
     def wire_position(self, items: Sequence[MissionItem], index: int) -> tuple[int, int]:
@@ -119,7 +116,6 @@ class Dialect:
     def index_of_seq(self, seq: int) -> int:
         """Mission item index of a wire seq (-1 for ArduPilot's home item)."""
         return seq - 1 if self.home_is_item0 else seq
-
 
 
 _POSITIONED = (Command.TAKEOFF, Command.WAYPOINT, Command.LOITER_TIME, Command.LAND)
