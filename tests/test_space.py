@@ -390,3 +390,39 @@ def test_degenerate_ranges_are_fine():
         assert sp.check(inp) is None
         assert all(it.param1 == 2.0 for it in inp.mission.items if it.command in (16, 19))
     assert isinstance(GustSpace(), GustSpace) and isinstance(Space(), Space)
+
+
+@pytest.mark.parametrize("name", sorted(ALL))
+def test_the_precomputed_features_and_values_are_the_genes_own(name):
+    """The hot paths (per-slot value and feature plans) give exactly what Gene.value and Gene.unit
+    give on the decoded items, bit for bit: AR's proposals must not change with its speed."""
+    sp = ALL[name]
+    attr = {"lat": "lat_deg", "lon": "lon_deg", "alt": "alt_m", "delay": "param1"}
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        x = sp.sample_vector(rng)
+        st = sp.walk(x)
+        want = []
+        for b in range(sp.blocks):
+            cols = sp._block_cols[b]
+            if b >= sp.slots:
+                want += [float(x[j]) for j in cols]
+                continue
+            cmd = st.cmds[b]
+            if cmd == "HOVER" and "WAYPOINT" in sp.slot_choices[b]:
+                cmd = "WAYPOINT"
+            used = USES.get(cmd, ())
+            it = st.items[b] if cmd != "END" else None
+            for j in cols:
+                g = sp.genes[j]
+                if g.kind == "real":
+                    want.append(g.unit(getattr(it, attr[g.field])) if (g.field in used and it is not None) else 0.5)
+            tokens = sp._cat_tokens[b]
+            want += [1.0 / math.sqrt(2.0) if t == cmd else 0.0 for t in tokens]
+        got = sp.features(x)
+        assert got.tolist() == want, (name, x)
+        for b, item_genes in enumerate(sp._slot_genes[:len(st.items)]):
+            it = st.items[b]
+            if st.cmds[b] in ("WAYPOINT", "LOITER_TIME"):
+                assert it.lat_deg == sp.genes[item_genes["lat"]].value(x[item_genes["lat"]])
+                assert it.param1 == sp.genes[item_genes["delay"]].value(x[item_genes["delay"]])

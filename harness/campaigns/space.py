@@ -71,6 +71,8 @@ SLOT_FIELDS = ("lat", "lon", "alt", "delay")
 ENV_FIELDS = ("wind.direction_deg", "wind.speed_mps", "gust.direction_deg", "gust.speed_mps",
               "gust.duration_s", "gust.start_s")
 _INV_SQRT2 = 1.0 / math.sqrt(2.0)
+_COMMAND = {"WAYPOINT": Command.WAYPOINT, "LOITER_TIME": Command.LOITER_TIME}
+_ITEM_ATTR = {"lat": "lat_deg", "lon": "lon_deg", "alt": "alt_m", "delay": "param1"}   # slot field -> MissionItem
 _BELOW_ONE = math.nextafter(1.0, 0.0)
 _POS_TOL_DEG = 1e-9
 _TOL_M = 1e-6
@@ -218,6 +220,17 @@ class InputSpace:
         self.block_units = np.array([sum(1 for j in self._block_cols[b] if genes[j].kind == "real")
                                      + (1 if self._cat_tokens[b] else 0) for b in range(self.blocks)], dtype=float)
         self.units = float(self.block_units.sum())
+        # Precomputed for the hot paths (AR decodes k x k x slots partial missions per proposal):
+        # per slot, field -> (gene column, lo, hi - lo, hi) for Gene.value; per block, the real
+        # genes' (item attribute, lo, hi - lo) for Gene.unit, in column order.
+        self._slot_values: list[dict[str, tuple[int, float, float, float]]] = [
+            {f: (j, genes[j].lo, genes[j].hi - genes[j].lo, genes[j].hi) for f, j in idx.items() if f != "cmd"}
+            for idx in self._slot_genes]
+        self._feat_cmd_plans: dict[tuple[int, str], tuple] = {}     # (block, command) -> _feature_plan
+        self._feat_plan: list[tuple[tuple[str, str, float, float], ...]] = [
+            tuple((genes[j].field, _ITEM_ATTR.get(genes[j].field, ""), genes[j].lo, genes[j].hi - genes[j].lo)
+                  for j in self._block_cols[b] if genes[j].kind == "real")
+            for b in range(self.blocks)]
         rm, rn = earth_radii(math.radians(home.lat_deg))
         self._m_per_deg_lat = math.radians(1.0) * rm
         self._m_per_deg_lon = math.radians(1.0) * rn * math.cos(math.radians(home.lat_deg))
@@ -328,8 +341,10 @@ class InputSpace:
 
     def _add_point(self, st: _Walk, p: tuple[float, float, float]) -> None:
         pts = st.points
-        if pts and max(abs(a - b) for a, b in zip(p, pts[-1])) <= 1e-3:
-            return
+        if pts:
+            q = pts[-1]
+            if abs(p[0] - q[0]) <= 1e-3 and abs(p[1] - q[1]) <= 1e-3 and abs(p[2] - q[2]) <= 1e-3:
+                return
         if len(pts) >= 2:
             st.turn_sum += _turn(pts[-2], pts[-1], p)
             st.turns += 1
@@ -346,7 +361,13 @@ class InputSpace:
             cmd = choices[min(int(float(x[gi["cmd"]]) * len(choices)), len(choices) - 1)] if "cmd" in gi else choices[0]
         else:
             cmd, _ = self._walk_cmd(st, i, float(x[gi["cmd"]]) if "cmd" in gi else 0.0)
-        self._apply(st, i, cmd, lambda f: self.genes[gi[f]].value(x[gi[f]]))
+        plan = self._slot_values[i]
+
+        def val(f: str) -> float:
+            j, lo, span, hi = plan[f]
+            v = lo + float(x[j]) * span          # Gene.value, with its hi - lo computed once
+            return min(hi, max(lo, v))
+        self._apply(st, i, cmd, val)
         return st
 
     def _apply(self, st: _Walk, i: int, cmd: str, val) -> None:
@@ -361,7 +382,7 @@ class InputSpace:
             st.airborne = True
         elif cmd in ("WAYPOINT", "LOITER_TIME"):
             st.lat, st.lon, st.alt = val("lat"), val("lon"), val("alt")
-            st.items.append(MissionItem(Command[cmd], st.lat, st.lon, st.alt, param1=val("delay")))
+            st.items.append(MissionItem(_COMMAND[cmd], st.lat, st.lon, st.alt, param1=val("delay")))
         elif cmd == "HOVER":
             st.items.append(MissionItem(Command.WAYPOINT, st.lat, st.lon, st.alt, param1=val("delay")))
         elif cmd == "LAND":
@@ -549,29 +570,37 @@ class InputSpace:
         Features depend only on the mission, not on how the vector spelled it: a HOVER is featured
         as the WAYPOINT holding in place it becomes when the slot allows WAYPOINT too.
         """
-        cols = self._block_cols[b]
         if b >= self.slots:
-            return np.asarray(x, dtype=float)[cols]
+            return np.asarray(x, dtype=float)[self._block_cols[b]]
+        return np.array(self.slot_features(st, b), dtype=float)
+
+    def slot_features(self, st: _Walk, b: int) -> list[float]:
+        """block_features of slot b as a list (AR stacks thousands of them per proposal)."""
         cmd = st.cmds[b]
+        plan = self._feat_cmd_plans.get((b, cmd))
+        if plan is None:
+            plan = self._feat_cmd_plans[(b, cmd)] = self._feature_plan(b, cmd)
+        reals, onehot, needs_item = plan
+        it = st.items[b] if needs_item else None
+        # Gene.unit of each used field (hi - lo computed once), 0.5 for a field the command ignores
+        out = [0.5 if attr is None else (0.5 if span <= 0.0 else min(1.0, max(0.0, (float(getattr(it, attr)) - lo) / span)))
+               for attr, lo, span in reals]
+        out += onehot
+        return out
+
+    def _feature_plan(self, b: int, cmd: str) -> tuple[tuple[tuple[str | None, float, float], ...], list[float], bool]:
+        """Slot b's features for command `cmd`: per real gene (item attribute or None, lo, hi - lo), the
+        one-hot tail, and whether the slot's item is read. A HOVER is featured as the WAYPOINT holding
+        in place it becomes when the slot allows WAYPOINT too."""
         if cmd == "HOVER" and "WAYPOINT" in self.slot_choices[b]:
             cmd = "WAYPOINT"
-        used = USES.get(cmd, ())
-        it = st.items[b] if cmd not in ("END",) else None
-        out = []
-        for j in cols:
-            gn = self.genes[j]
-            if gn.kind == "real":
-                if gn.field in used and it is not None:
-                    v = {"lat": it.lat_deg, "lon": it.lon_deg, "alt": it.alt_m, "delay": it.param1}[gn.field]
-                    out.append(gn.unit(v))
-                else:
-                    out.append(0.5)
+        used = USES.get(cmd, ()) if cmd != "END" else ()
+        reals = tuple((attr if f in used else None, lo, span) for f, attr, lo, span in self._feat_plan[b])
         tokens = self._cat_tokens[b]
+        onehot = [0.0] * len(tokens)
         if tokens:
-            onehot = [0.0] * len(tokens)
             onehot[tokens.index(cmd)] = _INV_SQRT2
-            out += onehot
-        return np.array(out, dtype=float)
+        return reals, onehot, any(attr is not None for attr, _, _ in reals)
 
     def features(self, x_or_input: np.ndarray | Input) -> np.ndarray:
         """The feature vector distances are computed on (see the module docstring)."""

@@ -131,7 +131,7 @@ class AdaptiveRandom(Algorithm):
                 xo[cols] = options[o]
                 so = sp.step(st, b, xo) if is_slot else st
                 states.append(so)
-                feats.append(sp.block_features(so, b, xo))
+                feats.append(sp.slot_features(so, b) if is_slot else sp.block_features(so, b, xo))
                 xs.append(xo)
             feats_a = np.array(feats)
             if len(ref):
