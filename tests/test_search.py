@@ -191,6 +191,20 @@ def test_ar_picks_the_farthest_candidate_when_w2_is_zero(seed):
     assert len(set(np.round(far, 9))) > 1      # a real choice
 
 
+@pytest.mark.parametrize("scenario", [PAPER, GRAMMAR])
+def test_ar_candidates_carry_the_features_and_sharpness_of_their_decoding(scenario):
+    """AR scores a candidate on what its item-by-item build computed: exactly space.features and
+    space.walk's sharpness of the vector it returns (so skipping the second decoding changes nothing)."""
+    sp = InputSpace.from_scenario(scenario)
+    alg = search.create("ar", sp, 5)
+    for i in range(4):
+        [inp] = alg.ask(1)
+        alg.tell([inp], [0.1 * i])
+    for _ in range(10):
+        x, feats, sharp = alg._build()
+        assert np.array_equal(feats, sp.features(x)) and sharp == sp.walk(x).sharpness
+
+
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_ar_picks_the_sharpest_candidate_when_w1_is_zero(seed):
     alg, _ = _told_ar(0.0, 1.0, seed=seed)

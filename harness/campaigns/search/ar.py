@@ -23,7 +23,7 @@ AR never looks at the Diff values: it adapts to *which* inputs were evaluated. B
 ask(n) builds n inputs in turn, each treating the earlier ones of the batch as evaluated, so a
 batch is spread out like n sequential picks. Batching costs nothing in search quality.
 Cost per input: k x k x (items + 1) partial decodes (30 x 30 x 7 for the paper's space, about
-0.1 s here).
+50 ms of CPU here).
 """
 from __future__ import annotations
 
@@ -93,22 +93,30 @@ class AdaptiveRandom(Algorithm):
         d2 = np.min(((f[:, None, :] - self._ref[None, :, :]) ** 2).sum(axis=2), axis=1)
         return np.sqrt(d2 / max(self.space.units, 1.0))
 
-    def choose(self, candidates: list[np.ndarray]) -> tuple[int, np.ndarray, np.ndarray]:
-        """Pick among candidate vectors: (index, distances, sharpness) as scored by w1, w2."""
-        feats = np.array([self.space.features(x) for x in candidates])
+    def choose(self, candidates: list[np.ndarray], features: np.ndarray | None = None,
+               sharpness: np.ndarray | None = None) -> tuple[int, np.ndarray, np.ndarray]:
+        """Pick among candidate vectors: (index, distances, sharpness) as scored by w1, w2 (their
+        features and sharpness computed here unless given, as `_build` returns them)."""
+        feats = np.array([self.space.features(x) for x in candidates]) if features is None else features
         dist = self.nearest(feats)
-        sharp = np.array([self.space.walk(x).sharpness for x in candidates])
+        sharp = np.array([self.space.walk(x).sharpness for x in candidates]) if sharpness is None else sharpness
         return ar_select(dist, sharp, self.params["w1"], self.params["w2"]), dist, sharp
 
     # -- building candidates -------------------------------------------------------------------
     def build(self) -> np.ndarray:
         """One candidate vector, its items picked one at a time among k options each."""
+        return self._build()[0]
+
+    def _build(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """`build`'s vector with its features and sharpness (those of space.features and space.walk:
+        the last state is the vector's decoding, the blocks' chosen features are its features)."""
         sp, k = self.space, self.params["k"]
         w1, w2 = self.params["w1"], self.params["w2"]
         x = sp.sample_vector(self.rng)
         st = sp.start()
         ref = self._ref
         acc = np.zeros(len(ref))             # squared feature distance to each reference, blocks so far
+        chosen: list = []                    # each block's features, as picked
         for b in range(sp.blocks):
             cols = sp._block_cols[b]
             is_slot = b < sp.slots
@@ -116,12 +124,14 @@ class AdaptiveRandom(Algorithm):
                 st = st.copy()
                 st.cmds.append("END")
                 fb = sp.block_features(st, b, x)
+                chosen.append(fb)
                 acc = acc + ((ref[:, sp._feat_slices[b]] - fb) ** 2).sum(axis=1) if len(ref) else acc
                 continue
             if len(cols) == 0 or k == 1 or (w1 == 0 and w2 == 0):
                 if is_slot:
                     st = sp.step(st, b, x)
                 fb = sp.block_features(st, b, x)
+                chosen.append(fb)
                 acc = acc + ((ref[:, sp._feat_slices[b]] - fb) ** 2).sum(axis=1) if len(ref) else acc
                 continue
             options = self.rng.random((k, len(cols)))
@@ -143,14 +153,17 @@ class AdaptiveRandom(Algorithm):
             sharp = np.array([so.sharpness for so in states]) if is_slot else np.zeros(k)
             o = ar_select(dist, sharp, w1, w2)
             x, st = xs[o], states[o]
+            chosen.append(feats_a[o])
             acc = d2[o] if len(ref) else acc
-        return x
+        features = np.concatenate(chosen) if chosen else np.zeros(0)
+        return x, features, st.sharpness
 
     def _ask(self, n: int) -> list[tuple[Input, Any]]:
         out = []
         for _ in range(n):
-            candidates = [self.build() for _ in range(self.params["k"])]
-            i, dist, sharp = self.choose(candidates)
+            built = [self._build() for _ in range(self.params["k"])]
+            candidates = [b[0] for b in built]
+            i, dist, sharp = self.choose(candidates, np.array([b[1] for b in built]), np.array([b[2] for b in built]))
             x = candidates[i]
             self.last_pick = {"candidates": candidates, "distance": dist, "sharpness": sharp, "chosen": i}
             self._add_ref(self.space.features(x))    # later picks (this batch too) keep away from it
