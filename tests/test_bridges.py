@@ -749,8 +749,10 @@ def test_builtins_fly_horizontal_through_bridges_within_2_percent(tmp_path, caps
     results: dict = {}
 
     def fly(key: str) -> None:
+        # pool=: an instance someone took between POOL.take() and the launch is retried on another,
+        # as a campaign's runs are (four flights start at once here)
         results[key] = fly_one(parse_spec(specs[key]), inp, FIG3.home, _options(FIG3, mission),
-                               str(tmp_path / key), POOL.take()).result
+                               str(tmp_path / key), POOL.take(), pool=POOL).result
 
     threads = [threading.Thread(target=fly, args=(k,)) for k in specs]
     for t in threads:
