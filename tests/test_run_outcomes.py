@@ -138,3 +138,26 @@ def test_a_port_taken_meanwhile_is_retried_elsewhere_or_an_error_never_died(tmp_
     assert alone.status is Status.ERROR and "could not start" in alone.reason and "in use" in alone.reason, \
         (alone.status, alone.reason)
     assert retried.status is Status.OK, (retried.status, retried.reason)
+
+
+def test_a_launch_waits_out_a_probe_of_its_instance_but_not_a_holder():
+    """InstancePool.take locks an instance for a moment to see that it is free (in any run on the
+    machine); a launch that meets such a probe waits it out, one that meets a run holding it does not."""
+    import threading
+    import time
+
+    from harness.flying.launch import PROBE_WAIT_S, lock_instance
+
+    inst = 459
+    held = lock_instance(inst)
+    assert held is not None
+    threading.Timer(0.05, os.close, args=(held,)).start()       # a probe: released 50 ms later
+    t0 = time.monotonic()
+    mine = lock_instance(inst, wait_s=PROBE_WAIT_S)
+    assert mine is not None and time.monotonic() - t0 < PROBE_WAIT_S
+    try:
+        t0 = time.monotonic()
+        assert lock_instance(inst, wait_s=PROBE_WAIT_S) is None            # held for a flight: given up after PROBE_WAIT_S
+        assert time.monotonic() - t0 >= PROBE_WAIT_S
+    finally:
+        os.close(mine)

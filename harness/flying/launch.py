@@ -48,6 +48,7 @@ import os
 import re
 import tempfile
 import threading
+import time
 from pathlib import Path
 from urllib.parse import parse_qsl
 
@@ -162,7 +163,7 @@ def launch(spec: ControllerSpec, instance: int, gcs_port: int, seed: int, home: 
     forks the built-in SITL and bridge processes from its warm server instead of starting fresh
     interpreters; real binaries always start fresh.
     """
-    lock = lock_instance(instance)
+    lock = lock_instance(instance, wait_s=PROBE_WAIT_S)
     if lock is None:
         raise InstanceBusy(f"SITL instance {instance} is held by another run on this machine")
     launched = Launched([], [], log_dir, lock=lock)
@@ -236,15 +237,28 @@ class InstanceBusy(RuntimeError):
 
 
 INSTANCE_LOCKS = Path(tempfile.gettempdir()) / "cpsdiff-instances"
+PROBE_WAIT_S = 0.25      # how long a launch waits out another pool's probe of its instance
 
 
-def lock_instance(instance: int) -> int | None:
+def lock_instance(instance: int, wait_s: float = 0.0) -> int | None:
     """Hold instance `instance` on this machine (an flock, released by closing the fd), or None if held.
 
     Two campaigns on one machine (or a campaign beside a `cpsdiff fly`) then never start two
     controllers on one instance's ports, whatever their instance ranges: the one that comes second
-    takes another instance instead of failing to bind.
+    takes another instance instead of failing to bind. `wait_s`: keep trying that long, for a
+    lock that is only being probed (InstancePool.take locks an instance for a moment to see that
+    it is free, in any run on the machine); a run that holds it holds it for its whole flight.
     """
+    deadline = time.monotonic() + wait_s
+    while True:
+        fd = _try_lock(instance)
+        if fd is not None or time.monotonic() >= deadline:
+            return fd
+        time.sleep(0.005)
+
+
+def _try_lock(instance: int) -> int | None:
+    """One non-blocking attempt at the instance's flock: its fd, or None if someone holds it."""
     if not INSTANCE_LOCKS.is_dir():
         INSTANCE_LOCKS.mkdir(parents=True, exist_ok=True)
         try:
