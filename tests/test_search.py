@@ -201,7 +201,7 @@ def test_ar_candidates_carry_the_features_and_sharpness_of_their_decoding(scenar
         [inp] = alg.ask(1)
         alg.tell([inp], [0.1 * i])
     for _ in range(10):
-        x, feats, sharp = alg._build()
+        x, feats, sharp = alg.build()
         assert np.array_equal(feats, sp.features(x)) and sharp == sp.walk(x).sharpness
 
 

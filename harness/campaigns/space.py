@@ -594,7 +594,7 @@ class InputSpace:
         in place it becomes when the slot allows WAYPOINT too."""
         if cmd == "HOVER" and "WAYPOINT" in self.slot_choices[b]:
             cmd = "WAYPOINT"
-        used = USES.get(cmd, ()) if cmd != "END" else ()
+        used = USES.get(cmd, ())
         reals = tuple((attr if f in used else None, lo, span) for f, attr, lo, span in self._feat_plan[b])
         tokens = self._cat_tokens[b]
         onehot = [0.0] * len(tokens)

@@ -93,23 +93,17 @@ class AdaptiveRandom(Algorithm):
         d2 = np.min(((f[:, None, :] - self._ref[None, :, :]) ** 2).sum(axis=2), axis=1)
         return np.sqrt(d2 / max(self.space.units, 1.0))
 
-    def choose(self, candidates: list[np.ndarray], features: np.ndarray | None = None,
-               sharpness: np.ndarray | None = None) -> tuple[int, np.ndarray, np.ndarray]:
-        """Pick among candidate vectors: (index, distances, sharpness) as scored by w1, w2 (their
-        features and sharpness computed here unless given, as `_build` returns them)."""
-        feats = np.array([self.space.features(x) for x in candidates]) if features is None else features
-        dist = self.nearest(feats)
-        sharp = np.array([self.space.walk(x).sharpness for x in candidates]) if sharpness is None else sharpness
-        return ar_select(dist, sharp, self.params["w1"], self.params["w2"]), dist, sharp
+    def choose(self, features: np.ndarray, sharpness: np.ndarray) -> tuple[int, np.ndarray]:
+        """Pick among candidates by their features and sharpness (as `build` returns them):
+        (index, distances) as scored by w1, w2."""
+        dist = self.nearest(features)
+        return ar_select(dist, sharpness, self.params["w1"], self.params["w2"]), dist
 
     # -- building candidates -------------------------------------------------------------------
-    def build(self) -> np.ndarray:
-        """One candidate vector, its items picked one at a time among k options each."""
-        return self._build()[0]
-
-    def _build(self) -> tuple[np.ndarray, np.ndarray, float]:
-        """`build`'s vector with its features and sharpness (those of space.features and space.walk:
-        the last state is the vector's decoding, the blocks' chosen features are its features)."""
+    def build(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """One candidate vector, its items picked one at a time among k options each, with its
+        features and sharpness (those of space.features and space.walk: the last state is the
+        vector's decoding, the blocks' chosen features are its features)."""
         sp, k = self.space, self.params["k"]
         w1, w2 = self.params["w1"], self.params["w2"]
         x = sp.sample_vector(self.rng)
@@ -161,12 +155,14 @@ class AdaptiveRandom(Algorithm):
     def _ask(self, n: int) -> list[tuple[Input, Any]]:
         out = []
         for _ in range(n):
-            built = [self._build() for _ in range(self.params["k"])]
+            built = [self.build() for _ in range(self.params["k"])]
             candidates = [b[0] for b in built]
-            i, dist, sharp = self.choose(candidates, np.array([b[1] for b in built]), np.array([b[2] for b in built]))
+            feats = np.array([b[1] for b in built])
+            sharp = np.array([b[2] for b in built])
+            i, dist = self.choose(feats, sharp)
             x = candidates[i]
             self.last_pick = {"candidates": candidates, "distance": dist, "sharpness": sharp, "chosen": i}
-            self._add_ref(self.space.features(x))    # later picks (this batch too) keep away from it
+            self._add_ref(feats[i])                  # later picks (this batch too) keep away from it
             out.append((self.space.decode(x), True))
         return out
 
