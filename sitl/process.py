@@ -31,6 +31,7 @@ from sitl.server import MavlinkServer, Telemetry
 
 POLL_EVERY_STEPS = 4            # read the socket every 10 ms of simulation time at 400 Hz
 PACE_EVERY_STEPS = 8
+FLUSH_EVERY_STEPS = 40          # send the batched telemetry every 100 ms of simulation time at 400 Hz
 AVIONICS_CURRENT_A = 0.5
 
 
@@ -194,6 +195,8 @@ class SitlProcess:
             step()
             tick(tm.time_us)
             n += 1
+            if n % FLUSH_EVERY_STEPS == 0:
+                server.flush()
             if n % POLL_EVERY_STEPS == 0:
                 server.poll()
                 if not self._flying():
@@ -203,8 +206,10 @@ class SitlProcess:
             if speedup > 0 and n % PACE_EVERY_STEPS == 0:
                 ahead = (self.tm.time_us - sim0) / 1e6 / speedup - (time.monotonic() - wall0)
                 if ahead > 0:
+                    server.flush()
                     server.wait(ahead)
         server.tick(self.tm.time_us)
+        server.flush()
 
     def _idle(self) -> None:
         """Physics frozen; sleep on the socket and stream on the wall clock until something starts a flight."""
@@ -214,6 +219,7 @@ class SitlProcess:
         while not self.stop and not self._flying():
             now = base + int((time.monotonic() - wall0) * 1e6)
             server.tick(now)
+            server.flush()
             if not self.stack.armed:
                 self.motors = (0.0, 0.0, 0.0, 0.0)
                 self.tm.motors = self.motors      # PWM 1000
@@ -238,8 +244,8 @@ class SitlProcess:
                     self._idle()
         finally:
             s = self.server.stats
-            print(f"cpsdiff-sitl: exit sim_time={self.tm.time_us / 1e6:.3f}s steps={self.steps} "
-                  f"rx={s.rx} tx={s.tx} bad_packets={s.bad} ignored={s.ignored}", file=sys.stderr, flush=True)
+            print(f"cpsdiff-sitl: exit sim_time={self.tm.time_us / 1e6:.3f}s steps={self.steps} rx={s.rx} "
+                  f"tx={s.tx} datagrams={s.datagrams} bad_packets={s.bad} ignored={s.ignored}", file=sys.stderr, flush=True)
             self.server.close()
             close = getattr(self.vehicle, "close", None)
             if close:

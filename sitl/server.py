@@ -37,6 +37,7 @@ FORCE_MAGIC = 21196
 CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
                 | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
+MAX_DATAGRAM = 1400     # bytes of batched frames in one UDP datagram: under a 1500-byte Ethernet MTU
 UNIX_EPOCH_US = 1_767_225_600_000_000   # 2026-01-01T00:00:00Z: simulation time 0 as UTC (deterministic)
 MAX_PEERS = 4
 RETRANSMIT_WINDOW_S = 6.0        # a COMMAND_LONG retry (confirmation > 0) within this of the original is a duplicate
@@ -78,7 +79,8 @@ class Stats:
     """Link counters, printed on exit."""
 
     rx: int = 0
-    tx: int = 0
+    tx: int = 0            # frames sent (a frame to two ground stations counts twice)
+    datagrams: int = 0     # UDP datagrams those frames went in
     bad: int = 0
     ignored: int = 0
 
@@ -530,6 +532,8 @@ class MavlinkServer:
         self.mav.robust_parsing = True
         self.rx = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=1)
         self.rx.robust_parsing = True
+        self._batch: list[bytes] = []    # broadcast frames not yet sent (flush() sends them as one datagram)
+        self._batch_len = 0
         self.missions = MissionServer(family, home, self.send, stack.set_mission)
         self.ftp = FtpServer(family, lambda: self.stack.params, getattr(stack, "defaults", {}), self.send, wall,
                              self._banner)
@@ -585,10 +589,38 @@ class MavlinkServer:
         self._send_bytes(buf, None)
 
     def _send_bytes(self, buf: bytes, peer: tuple[str, int] | None) -> None:
-        for p in ([peer] if peer else self.peers):
+        """A frame for every ground station waits in the batch; one for a single peer goes now, after it."""
+        if peer is None:
+            if self._batch_len + len(buf) > MAX_DATAGRAM:
+                self.flush()
+            self._batch.append(buf)
+            self._batch_len += len(buf)
+            return
+        self.flush()                # a reply never overtakes what was emitted before it
+        try:
+            self.sock.sendto(buf, peer)
+            self.stats.tx += 1
+            self.stats.datagrams += 1
+        except OSError:
+            pass
+
+    def flush(self) -> None:
+        """Send the batched frames, in order, as one datagram to every known ground station.
+
+        A datagram may carry several MAVLink frames (as ArduPilot's and PX4's UDP links send them);
+        one sendto per frame was an eighth of a built-in SITL's CPU."""
+        batch = self._batch
+        if not batch:
+            return
+        buf = batch[0] if len(batch) == 1 else b"".join(batch)
+        n = len(batch)
+        self._batch = []
+        self._batch_len = 0
+        for p in self.peers:
             try:
                 self.sock.sendto(buf, p)
-                self.stats.tx += 1
+                self.stats.tx += n
+                self.stats.datagrams += 1
             except OSError:
                 pass
 
@@ -1008,6 +1040,7 @@ class MavlinkServer:
         self.next_any_us = min(self.next_any_us, self.clock_us)
 
     def close(self) -> None:
+        self.flush()
         self.sock.close()
 
 

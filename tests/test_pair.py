@@ -76,7 +76,7 @@ def test_fig3_missions_paired(tmp_path):
     assert max(diffs) > 0.05
 
 
-def test_tlog_is_readable_by_mavlogdump(tmp_path):
+def test_tlog_is_readable_by_mavlogdump_and_telemetry_batched(tmp_path):
     mission = SMOKE.mission(sorted(SMOKE.missions)[0])
     flight = fly_one(A, Input(mission), SMOKE.home, options(SMOKE, mission), str(tmp_path), POOL.take())
     assert flight.result.status is Status.OK, flight.result.reason
@@ -88,6 +88,13 @@ def test_tlog_is_readable_by_mavlogdump(tmp_path):
                               os.path.join(str(tmp_path), "flight.tlog")], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.count("SERVO_OUTPUT_RAW") >= flight.result.samples * 0.9
+    # the SITL batches its telemetry, several frames a datagram (sitl/server.py flush), and loses none
+    with open(os.path.join(str(tmp_path), "sitl.stderr.log")) as f:
+        exit_line = [ln for ln in f if ln.startswith("cpsdiff-sitl: exit")][-1]
+    counts = dict(kv.split("=") for kv in exit_line.split() if kv.split("=")[0] in ("tx", "datagrams"))
+    assert 0 < int(counts["datagrams"]) * 3 < int(counts["tx"]), exit_line
+    stamps = [int(ln.split("time_usec : ")[1].split(",")[0]) for ln in out.stdout.splitlines() if "time_usec" in ln]
+    assert stamps == sorted(stamps)          # in the order they were emitted
 
 
 def test_same_seed_same_energy(tmp_path):

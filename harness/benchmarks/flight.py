@@ -2,7 +2,9 @@
 
 * `sitl.<name>.realtime_factor`: simulated flight seconds per wall second of one built-in flying the
   Fig. 3 horizontal mission with nobody pacing it, measured from mission start to disarm (start-up
-  excluded), through the real process and real MAVLink;
+  excluded), through the real process and real MAVLink; `sitl.<name>.realtime_factor_cpu` the same
+  flight's simulated seconds per CPU second of the SITL process (user + system, from /proc), which
+  a shared machine's load disturbs much less than the wall figure;
 * `pair.horizontal_wall_s`: wall time of one paired evaluation of the same mission (both processes
   started, flown, stopped), and its ratio to the paper's 2-3 minutes per iteration (150 s);
 * `pair.smoke_wall_s` / `pair.smoke_wall_s_fresh`: the smoke pair (32-41 s simulated) through a warm
@@ -20,6 +22,13 @@ from typing import Iterator
 
 PAPER_ITERATION_S = 150.0
 ROUNDS = 3
+
+
+def cpu_s(pid: int) -> float:
+    """CPU seconds (user + system) a live process has used so far, from /proc/PID/stat."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _scenario():
@@ -49,16 +58,19 @@ def sitl() -> Iterator:
                 gcs.request_streams()
                 gcs.wait_ready()
                 gcs.upload(mission.items, sc.home)
-                t0 = time.perf_counter()
+                pid = proc.procs[0].pid
+                t0, c0 = time.perf_counter(), cpu_s(pid)
                 gcs.start_mission()
                 sim0 = gcs.view.sim_s
                 gcs.watch()
                 wall = time.perf_counter() - t0
+                cpu = cpu_s(pid) - c0
                 sim = gcs.view.sim_s - sim0
             finally:
                 proc.stop()
                 link.close()
         yield Figure(f"sitl.{name}.realtime_factor", sim / wall, "x")
+        yield Figure(f"sitl.{name}.realtime_factor_cpu", sim / cpu, "x")
         yield Figure(f"sitl.{name}.flight_sim_s", sim, "s")
 
 
