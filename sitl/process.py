@@ -245,7 +245,8 @@ class SitlProcess:
         finally:
             s = self.server.stats
             print(f"cpsdiff-sitl: exit sim_time={self.tm.time_us / 1e6:.3f}s steps={self.steps} rx={s.rx} "
-                  f"tx={s.tx} datagrams={s.datagrams} bad_packets={s.bad} ignored={s.ignored}", file=sys.stderr, flush=True)
+                  f"tx={s.tx} datagrams={s.datagrams} bad_packets={s.bad} ignored={s.ignored}",
+                  file=sys.stderr, flush=True)
             self.server.close()
             close = getattr(self.vehicle, "close", None)
             if close:
