@@ -237,3 +237,56 @@ def test_hostile_packets_are_ignored_and_sigterm_is_clean():
         assert "bad_packets=" in err and "bad_packets=0 " not in err
     finally:
         v.close()
+
+
+def test_batched_telemetry_keeps_order_and_datagram_size():
+    """Broadcast frames wait for flush() (one datagram, at most MAX_DATAGRAM bytes); a reply sends them first."""
+    from aircraft.geo import Home
+    from sitl.family import FAMILIES
+    from sitl.process import make_stack
+    from sitl.server import MAX_DATAGRAM, MavlinkServer, Telemetry
+
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    gcs.bind(("127.0.0.1", 0))
+    gcs.settimeout(2.0)
+    home = Home(*HOME)
+    family = FAMILIES["px4"]
+    server = MavlinkServer(family, make_stack(family, home, 0), home, Telemetry(), bind=("127.0.0.1", 0),
+                           gcs=gcs.getsockname())
+    rx = mavlink.MAVLink(None, 255, 190)
+
+    def datagram() -> list[str]:
+        return [m.get_type() for m in rx.parse_buffer(gcs.recv(65536))]
+
+    def pending() -> bool:
+        gcs.setblocking(False)
+        try:
+            gcs.recv(65536)
+            return True
+        except BlockingIOError:
+            return False
+        finally:
+            gcs.settimeout(2.0)
+
+    try:
+        for i in range(3):
+            server.send(mavlink.MAVLink_statustext_message(6, f"frame {i}".encode()))
+        assert not pending()                         # batched, nothing sent yet
+        server.send(mavlink.MAVLink_command_ack_message(512, 0, 0, 0, 255, 190), gcs.getsockname())
+        assert datagram() == ["STATUSTEXT"] * 3      # what was batched goes first, as one datagram
+        assert datagram() == ["COMMAND_ACK"]         # then the reply
+        big = mavlink.MAVLink_statustext_message(6, b"x" * 50)
+        n = 3 * MAX_DATAGRAM // len(big.pack(mavlink.MAVLink(None, 1, 1)))
+        for _ in range(n):
+            server.send(big)
+        server.flush()
+        sizes, frames = [], 0
+        while frames < n:
+            data = gcs.recv(65536)
+            sizes.append(len(data))
+            frames += len(rx.parse_buffer(data))
+        assert frames == n and len(sizes) >= 3 and max(sizes) <= MAX_DATAGRAM, sizes
+        assert server.stats.tx == 3 + 1 + n and server.stats.datagrams == 2 + len(sizes)
+    finally:
+        server.close()
+        gcs.close()
