@@ -60,10 +60,17 @@ def test_land_then_takeoff_in_one_mission(tmp_path):
         assert len(r.per_item_mah) >= 5 and r.distance_m > 55
 
 
+def _interruptible() -> None:
+    """Ctrl-C as in a terminal: a test run started in the background (`make test &`) passes SIGINT on
+    ignored, and a Python started with SIGINT ignored never raises KeyboardInterrupt."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _cli_fly(out: str, *extra: str) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "harness.cli", "fly", "--scenario",
                              os.path.join(ROOT, "scenarios", "fig3.yaml"), "--mission", "horizontal", "--out", out,
-                             *extra], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                             *extra], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=_interruptible)
 
 
 def _wait_airborne(out: str, timeout: float = 60.0) -> None:
