@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import signal
 import sqlite3
@@ -390,6 +391,8 @@ def test_px4_launcher_prepares_a_private_etc_bin_and_fresh_rootfs(tmp_path):
     params = (work / "etc" / "init.d-posix" / "px4-rc.params").read_text()
     assert "param set MPC_XY_CRUISE 8.0" in params and "param set MPC_Z_VEL_MAX_UP 2" in params
     assert "param set EKF2_DECL_TYPE 0" in params and PX4_PARAMS.is_file()
+    assert env["PX4_PARAM_MPC_XY_CRUISE"] == "8.0" and env["PX4_PARAM_MPC_Z_VEL_MAX_UP"] == "2"  # PX4 main's way
+    assert env["PX4_PARAM_EKF2_DECL_TYPE"] == "0"
     mav = (work / "etc" / "init.d-posix" / "px4-rc.mavlink").read_text().splitlines()
     assert mav[1].endswith("-o 45679") and mav[2].endswith("-u $udp_gcs_port_local")
     assert (build / "etc" / "init.d-posix" / "px4-rc.params").read_text() == "#!/bin/sh\n"   # build untouched
@@ -591,3 +594,16 @@ def test_real_arducopter_native_logs_keep_its_dataflash_log(tmp_path):
     r = _fly_smoke_logged(f"arducopter:{ARDUCOPTER}", tmp_path, 37, native_logs=True)
     assert r.status is Status.OK, (r.status, r.reason)
     assert any(p.lower().endswith(".bin") for p in r.native_logs), r.native_logs
+
+
+@pytest.mark.skipif(not PX4, reason=ENABLE_HINT)
+def test_real_px4_takes_cpsdiff_and_spec_parameters_and_no_ulog_in_campaigns(tmp_path):
+    """PX4 main's rcS no longer sources px4-rc.params (it reads PX4_PARAM_<NAME> from the environment):
+    cpsdiff's frame parameters, a SPEC's ?NAME=value and SDLOG_BACKEND 0 (native logs off) must all take."""
+    r = _fly_smoke_logged(f"px4:{PX4}?MPC_XY_CRUISE=7", tmp_path, 38, native_logs=False)
+    assert r.status is Status.OK, (r.status, r.reason)          # the harness read MPC_XY_CRUISE back as 7
+    out = (tmp_path / "px4.stdout.log").read_text(errors="replace")
+    for name, new in (("EKF2_DECL_TYPE", "0"), ("SDLOG_BACKEND", "0"), ("MPC_XY_CRUISE", "7.0000")):
+        assert re.search(rf"{name}: curr: \S+ -> new: {re.escape(new)}\b", out), name
+    assert "[logger]" not in out
+    assert not list(tmp_path.rglob("*.ulg")) and r.native_logs == []

@@ -224,8 +224,10 @@ def prepare_px4(spec: ControllerSpec, instance: int, gcs_port: int, workdir: str
                 native_logs: bool = True) -> tuple[list[str], dict[str, str]]:
     """A fresh rootfs and private etc/ for one PX4 run; returns (command, environment).
 
-    The etc/ copy gets the run's parameters appended to init.d-posix/px4-rc.params (rcS sources it
-    after the airframe), and its px4-rc.mavlink rewritten by px4_mavlink_script: the GCS link pointed
+    The run's parameters go two ways, since PX4 changed how rcS takes them: appended to the etc/
+    copy's init.d-posix/px4-rc.params (which rcS sources after the airframe up to early 2026) and as
+    PX4_PARAM_<NAME>=<value> in the environment (which PX4 main's rcS sets there instead; it no
+    longer sources px4-rc.params). Its px4-rc.mavlink is rewritten by px4_mavlink_script: the GCS link pointed
     at the harness port (`-o PORT`; by default every instance sends to 14550) and, unless the SPEC
     says ``mavlink=stock``, PX4's other MAVLink instances left out.
     """
@@ -238,9 +240,10 @@ def prepare_px4(spec: ControllerSpec, instance: int, gcs_port: int, workdir: str
             os.chmod(path, os.stat(path).st_mode | 0o200)
     binary = px4_private_bin(build, binary, os.path.join(workdir, "bin"))
     rc_params = os.path.join(etc, "init.d-posix", "px4-rc.params")
+    lines = _px4_param_lines(spec, native_logs)
     with open(rc_params, "a") as f:
         f.write("\n# cpsdiff: frame parameters, params=FILE, ?NAME=value overrides\n")
-        for line in _px4_param_lines(spec, native_logs):
+        for line in lines:
             f.write(line + "\n")
     rc_mavlink = os.path.join(etc, "init.d-posix", "px4-rc.mavlink")
     if os.path.isfile(rc_mavlink):
@@ -253,7 +256,10 @@ def prepare_px4(spec: ControllerSpec, instance: int, gcs_port: int, workdir: str
         with open(rc_mavlink, "w") as f:
             f.write("\n".join(text) + "\n")
     rootfs = fresh_dir(os.path.join(workdir, "rootfs"))
-    env = dict(os.environ)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PX4_PARAM_")}
+    for line in lines:                       # "param set NAME VALUE", in order: a later one wins
+        _, _, name, value = line.split()
+        env["PX4_PARAM_" + name] = value
     env["PX4_SYS_AUTOSTART"] = str(PX4_AUTOSTART)
     env["PX4_SIM_MODEL"] = "none_iris"
     env.pop("PX4_SIMULATOR", None)
