@@ -24,7 +24,7 @@ start; for ``builtin`` they must be parameters the built-in knows. Lower-case ke
   cpsdiff's own frame parameters and before the ``?NAME=value`` overrides. ArduCopter: a .parm file
   (``NAME VALUE`` per line, as ``--defaults`` reads it). PX4: ``NAME VALUE`` per line (or a QGC
   .params file: tab-separated vehicle, component, name, value, type), written as ``param set``
-  lines into the run's copy of px4-rc.params;
+  lines into the run's copy of px4-rc.params and as PX4_PARAM_<NAME> variables (PX4 main's way);
 * ``rate=HZ`` (px4): the bridge's lockstep rate (default 250, PX4's IMU_INTEG_RATE);
 * ``mavlink=lean|gcs|stock`` (px4): which of PX4's MAVLink set-up runs (see harness/families/px4.py: prepare_px4): ``lean``
   (default) the GCS instance only, at PX4's normal-mode rates (the ground station asks for the
