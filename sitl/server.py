@@ -608,7 +608,7 @@ class MavlinkServer:
         """Send the batched frames, in order, as one datagram to every known ground station.
 
         A datagram may carry several MAVLink frames (as ArduPilot's and PX4's UDP links send them);
-        one sendto per frame was an eighth of a built-in SITL's CPU."""
+        one datagram per frame woke the ground station for each (docs/throughput.md)."""
         batch = self._batch
         if not batch:
             return

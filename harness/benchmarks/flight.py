@@ -3,7 +3,7 @@
 * `sitl.<name>.realtime_factor`: simulated flight seconds per wall second of one built-in flying the
   Fig. 3 horizontal mission with nobody pacing it, measured from mission start to disarm (start-up
   excluded), through the real process and real MAVLink; `sitl.<name>.realtime_factor_cpu` the same
-  flight's simulated seconds per CPU second of the SITL process (user + system, from /proc), which
+  flight's simulated seconds per CPU second of the SITL process (every thread, from /proc), which
   a shared machine's load disturbs much less than the wall figure;
 * `pair.horizontal_wall_s`: wall time of one paired evaluation of the same mission (both processes
   started, flown, stopped), and its ratio to the paper's 2-3 minutes per iteration (150 s);
@@ -24,13 +24,6 @@ PAPER_ITERATION_S = 150.0
 ROUNDS = 3
 
 
-def cpu_s(pid: int) -> float:
-    """CPU seconds (user + system) a live process has used so far, from /proc/PID/stat."""
-    with open(f"/proc/{pid}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
 def _scenario():
     from harness.config import load_scenario
 
@@ -40,6 +33,7 @@ def _scenario():
 
 def sitl() -> Iterator:
     """Real-time factor of each built-in on the horizontal mission."""
+    from harness.benchmarks.links import process_cpu_s as cpu_s
     from harness.benchmarks.registry import Figure
     from harness.station.gcs import GroundStation
     from harness.flying.launch import InstancePool, launch, parse_spec

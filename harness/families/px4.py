@@ -134,26 +134,30 @@ def px4_socket(instance: int) -> str:
     return f"/tmp/px4-sock-{instance}"
 
 
-def _px4_param_lines(spec: ControllerSpec, native_logs: bool = True) -> list[str]:
-    """`param set NAME VALUE` lines: cpsdiff's PX4 parameters, the SPEC's params=FILE, then ?NAME=value.
+def _px4_params(spec: ControllerSpec, native_logs: bool = True) -> list[tuple[str, str]]:
+    """(NAME, VALUE) in order: cpsdiff's PX4 parameters, the SPEC's params=FILE, then ?NAME=value.
 
     Without native logs SDLOG_BACKEND 0 comes right after cpsdiff's own (rc.logging then starts no
     logger; a user's params=FILE may still ask for one).
     """
-    lines = _px4_file_lines(str(PX4_PARAMS))
+    params = _px4_file_params(str(PX4_PARAMS))
     if not native_logs:
-        lines.append("param set SDLOG_BACKEND 0")
+        params.append(("SDLOG_BACKEND", "0"))
     if spec.option("params"):
-        lines += _px4_file_lines(spec.option("params"))
+        params += _px4_file_params(spec.option("params"))
     for name, value in spec.params:
-        v = int(value) if float(value).is_integer() else value
-        lines.append(f"param set {name} {v}")
-    return lines
+        params.append((name, str(int(value) if float(value).is_integer() else value)))
+    return params
 
 
-def _px4_file_lines(path: str) -> list[str]:
-    """`param set` lines of a parameter file: NAME VALUE per line, or a QGroundControl .params file."""
-    lines: list[str] = []
+def _px4_param_lines(spec: ControllerSpec, native_logs: bool = True) -> list[str]:
+    """`param set NAME VALUE` lines of _px4_params, for px4-rc.params."""
+    return [f"param set {name} {value}" for name, value in _px4_params(spec, native_logs)]
+
+
+def _px4_file_params(path: str) -> list[tuple[str, str]]:
+    """(NAME, VALUE) of a parameter file: NAME VALUE per line, or a QGroundControl .params file."""
+    params: list[tuple[str, str]] = []
     with open(path) as f:
         for raw in f:
             line = raw.split("#", 1)[0].strip()
@@ -172,8 +176,8 @@ def _px4_file_lines(path: str) -> list[str]:
                 float(value)
             except ValueError:
                 raise InputError(f"{path}: {name} {value!r} is not a number") from None
-            lines.append(f"param set {name} {value}")
-    return lines
+            params.append((name, value))
+    return params
 
 
 _PX4_GCS_LINE = re.compile(r"^(\s*mavlink start .*-u \$udp_gcs_port_local\b.*?)\s*(-o \S+)?\s*$")
@@ -240,11 +244,11 @@ def prepare_px4(spec: ControllerSpec, instance: int, gcs_port: int, workdir: str
             os.chmod(path, os.stat(path).st_mode | 0o200)
     binary = px4_private_bin(build, binary, os.path.join(workdir, "bin"))
     rc_params = os.path.join(etc, "init.d-posix", "px4-rc.params")
-    lines = _px4_param_lines(spec, native_logs)
+    params = _px4_params(spec, native_logs)
     with open(rc_params, "a") as f:
         f.write("\n# cpsdiff: frame parameters, params=FILE, ?NAME=value overrides\n")
-        for line in lines:
-            f.write(line + "\n")
+        for name, value in params:
+            f.write(f"param set {name} {value}\n")
     rc_mavlink = os.path.join(etc, "init.d-posix", "px4-rc.mavlink")
     if os.path.isfile(rc_mavlink):
         with open(rc_mavlink) as f:
@@ -257,8 +261,7 @@ def prepare_px4(spec: ControllerSpec, instance: int, gcs_port: int, workdir: str
             f.write("\n".join(text) + "\n")
     rootfs = fresh_dir(os.path.join(workdir, "rootfs"))
     env = {k: v for k, v in os.environ.items() if not k.startswith("PX4_PARAM_")}
-    for line in lines:                       # "param set NAME VALUE", in order: a later one wins
-        _, _, name, value = line.split()
+    for name, value in params:               # in order: a later one wins
         env["PX4_PARAM_" + name] = value
     env["PX4_SYS_AUTOSTART"] = str(PX4_AUTOSTART)
     env["PX4_SIM_MODEL"] = "none_iris"
