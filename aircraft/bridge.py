@@ -15,7 +15,9 @@ wall clock, except PX4's start-up phase (see aircraft/links/px4_hil.py).
 Gust clock: a gust's `start` counts from the first physics step in which any motor runs (the
 vehicle's flight start), not from physics time 0. A real autopilot in lockstep advances simulation
 time from its boot on, through the ground station's upload and arming, so "time 0" would fall
-long before take-off; the motors starting is the one instant every autopilot shares.
+long before take-off; the motors starting is the one instant every autopilot shares. Until that
+instant the vehicle is held at rest without stepping JSBSim (``--rest hold``, the default; see
+aircraft/physics.py PhysicsCore.step): a boot costs a reply per frame, not a physics step.
 
 The process ends on SIGTERM / SIGINT (exit 0), when its parent process is gone, or (only if
 ``--silent-exit S`` is given) when the autopilot has been silent for S wall seconds (exit 3).
@@ -65,6 +67,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--pipeline", action="store_true",
                    help="ardupilot-json: step the physics while the autopilot computes (answers carry the "
                         "previous frame's PWM: one physics step of actuator latency); off: strict lockstep")
+    p.add_argument("--rest", choices=["hold", "step"], default="hold",
+                   help="until the motors first run after a (re)start: hold the vehicle at rest (the clock "
+                        "advances, JSBSim is not stepped: it would move the resting vehicle by less than 1e-7 m "
+                        "a minute; default) or step JSBSim every frame as in flight")
     p.add_argument("--prestart-speedup", type=float, default=1.0, metavar="X",
                    help="px4-hil: pace of the start-up phase before PX4's first HIL_ACTUATOR_CONTROLS")
     p.add_argument("--stale", metavar="PATH", action="append", default=[],
@@ -90,7 +96,7 @@ def options_from_args(a: argparse.Namespace) -> BridgeOptions:
     return BridgeOptions(gate=gate, stale=tuple(a.stale), link=a.link, instance=a.instance, home=home, wind=wind, rate_hz=a.rate,
                          port=a.port, seed=a.seed, no_time_sync=a.no_time_sync, json_numbers=a.json_numbers,
                          silent_report_s=a.silent_report, silent_exit_s=a.silent_exit,
-                         prestart_speedup=a.prestart_speedup, pipeline=a.pipeline)
+                         prestart_speedup=a.prestart_speedup, pipeline=a.pipeline, rest=a.rest)
 
 
 def serve(opts: BridgeOptions, stopper: Stopper | None = None, ready=None) -> int:

@@ -13,7 +13,9 @@ from dataclasses import dataclass
 from aircraft.geo import Home
 from aircraft.wind import Gust, Wind
 
-__all__ = ["BridgeOptions", "PhysicsCore", "Stopper", "remove_when_stale"]
+__all__ = ["BridgeOptions", "PhysicsCore", "Stopper", "remove_when_stale", "RESTS"]
+
+RESTS = ("hold", "step")     # BridgeOptions.rest
 
 
 @dataclass
@@ -34,6 +36,7 @@ class BridgeOptions:
     silent_exit_s: float = 0.0           # 0: never end because the autopilot is silent
     prestart_speedup: float = 1.0        # px4-hil: pace of the free-running start-up phase (x real time)
     pipeline: bool = False               # ardupilot-json: answer with the previous frame's step (1 step latency)
+    rest: str = "hold"                   # "hold": at rest until the motors first run (no JSBSim step); "step": always step
     gate: tuple[str, int] | None = None  # the ground station's clock-gate socket (aircraft/gate.py); None: no gate
     stale: tuple[str, ...] = ()          # UNIX sockets the autopilot leaves when killed: removed at exit once dead
 
@@ -42,9 +45,13 @@ class PhysicsCore:
     """The served vehicle plus what every link shares: restart, gust clock, counters, silence report."""
 
     def __init__(self, home: Home, wind: Wind | None = None, rate_hz: float = 400.0, model: str = "iris_plus",
-                 log=None):
+                 log=None, rest: str = "hold"):
         from aircraft.vehicle import Vehicle
 
+        if rest not in RESTS:
+            raise ValueError(f"rest={rest!r}: expected one of {', '.join(RESTS)}")
+        self.rest_hold = rest == "hold"
+        self.resting = self.rest_hold    # held at rest: no motor has run since the vehicle was built or reset
         self.home = home
         self.wind = wind
         self.model = model
@@ -53,7 +60,8 @@ class PhysicsCore:
         self.vehicle = Vehicle(home, rate_hz=rate_hz, wind=self._steady(), model=model)
         self.fresh = True                # no step since the vehicle was built or reset
         self.gust_started = False
-        self.steps = 0                   # physics steps in total (all runs)
+        self.steps = 0                   # physics steps in total (all runs), held ones included
+        self.rested = 0                  # of which held at rest (no JSBSim step)
         self.restarts = 0
         self.duplicates = 0
         self.bad_packets = 0
@@ -88,12 +96,25 @@ class PhysicsCore:
             self.vehicle.set_wind(self._steady())
             self.vehicle.reset()
         self.fresh = True
+        self.resting = self.rest_hold
         self.gust_started = False
         self.restarts += 1
 
     def step(self, motors):
-        """One physics step of dt with canonical motor commands 0..1; starts the gust clock with the motors."""
+        """One physics step of dt with canonical motor commands 0..1; starts the gust clock with the motors.
+
+        Until a motor first runs after a (re)start the vehicle is held at rest (`Vehicle.rest`: the
+        clock advances, JSBSim is not stepped) unless the bridge was started with rest "step"; from
+        then on every frame steps JSBSim, from the state it rested in.
+        """
         v = self.vehicle
+        if self.resting:
+            if not (motors[0] > 0.0 or motors[1] > 0.0 or motors[2] > 0.0 or motors[3] > 0.0):
+                self.fresh = False
+                self.steps += 1
+                self.rested += 1
+                return v.rest()
+            self.resting = False
         if not self.gust_started and (motors[0] > 0.0 or motors[1] > 0.0 or motors[2] > 0.0 or motors[3] > 0.0):
             self.gust_started = True
             w = self.wind
@@ -134,7 +155,7 @@ class PhysicsCore:
         return exit_s > 0 and quiet >= exit_s
 
     def summary(self) -> str:
-        return (f"steps={self.steps} sim_time={self.vehicle.time_s:.3f}s restarts={self.restarts} "
+        return (f"steps={self.steps} rested={self.rested} sim_time={self.vehicle.time_s:.3f}s restarts={self.restarts} "
                 f"duplicates={self.duplicates} bad_packets={self.bad_packets}")
 
 

@@ -366,6 +366,23 @@ class Vehicle:
         self.state = s = self._read_fn(t, self._wind_ned)
         return s
 
+    def rest(self) -> VehicleState:
+        """Advance the clock one step of `dt` without stepping JSBSim: the vehicle stays as it rests.
+
+        For a vehicle that has not been stepped since `reset` (on its legs, motors off, steady wind):
+        JSBSim would move it by less than 1e-7 m and 1e-6 m/s^2 in a minute (rounding in its ground
+        contact), so the state is the one after `reset` at the new time. A bridge answers an
+        autopilot's boot (ArduCopter's 45 s before its EKF uses GPS) this way, at the cost of a reply.
+        """
+        n = self._steps + 1
+        self._steps = n
+        t = n * self.dt
+        self.time_s = t
+        s = self.state
+        self.state = s = VehicleState(t, s.lat_deg, s.lon_deg, s.alt_m, s.pos_ned, s.vel_ned, s.quat, s.euler, s.gyro,
+                                      s.accel_body, s.motor_rpm, s.motor_current_a, s.on_ground, s.wind_ned)
+        return s
+
     def _read(self, t: float) -> VehicleState:
         return self._read_fn(t, self._wind_ned)
 

@@ -122,6 +122,66 @@ def test_json_reply_is_compact_and_in_an_order_sitl_reads():
     assert b'"no_time_sync":1' in encode_state(srv.core.state, 12.0, 0.0, no_time_sync=True)
 
 
+@pytest.mark.parametrize("numbers", ["exact", "float32"])
+def test_a_resting_vehicle_is_held_without_jsbsim_and_flies_as_if_just_reset(numbers):
+    """--rest hold: until a motor runs, frames advance the clock and are answered with the resting state
+    (the encoder's own bytes), JSBSim is not stepped; the flight after it is the one a fresh vehicle flies."""
+    from aircraft.wind import Wind
+    wind = Wind(60.0, 6.0, None)
+    held = _json_server(json_numbers=numbers, wind=wind, rate_hz=800.0)
+    fresh = _json_server(json_numbers=numbers, wind=wind, rate_hz=800.0)
+    stepped = _json_server(json_numbers=numbers, wind=wind, rate_hz=800.0, rest="step")
+    addr = ("127.0.0.1", 9)
+    try:
+        for srv in (held, fresh, stepped):
+            srv.handle(encode_servo(800, 0, [1000] * 4), addr)
+        sim0 = held.core.vehicle.fdm.get_sim_time()
+        for fc in range(1, 801):                     # 1 s of boot, motors off (PWM 1000 and unused 0)
+            out = held.handle(encode_servo(800, fc, [1000, 1000, 0, 1000]), addr)
+            stepped.handle(encode_servo(800, fc, [1000, 1000, 0, 1000]), addr)
+            v = held.core.vehicle
+            assert out == held.encoder.encode(v.state, v.battery_voltage_v, v.battery_current_a)
+        assert held.core.vehicle.fdm.get_sim_time() == sim0           # JSBSim never ran
+        assert held.core.rested == 800 and held.core.vehicle.time_s == 800 / 800.0
+        assert stepped.core.rested == 0 and stepped.core.vehicle.fdm.get_sim_time() > sim0
+        assert json.loads(out)["timestamp"] == 1.0
+        # the motors start: the held vehicle flies exactly as the fresh one, 1 s later on its clock
+        for k in range(1, 801):
+            pwm = [1650 + k % 7, 1660, 1640 + k % 3, 1655]
+            a = held.handle(encode_servo(800, 800 + k, pwm), addr)
+            b = fresh.handle(encode_servo(800, k, pwm), addr)
+            ja, jb = json.loads(a), json.loads(b)
+            assert ja["timestamp"] == pytest.approx(jb["timestamp"] + 1.0, abs=1e-12)
+            ja.pop("timestamp"), jb.pop("timestamp")
+            assert ja == jb, k
+        assert held.core.rested == 800 and not held.core.resting
+        assert json.loads(a)["position"][2] < -0.3                   # airborne
+        # a restart holds again
+        held.handle(encode_servo(800, 0, [1000] * 4), addr)
+        held.handle(encode_servo(800, 1, [1000] * 4), addr)
+        assert held.core.resting and held.core.rested == 801
+    finally:
+        for srv in (held, fresh, stepped):
+            srv.close()
+
+
+def test_rest_option_of_a_spec_reaches_the_bridge_and_a_bad_one_is_one_line():
+    from harness.errors import InputError
+    from harness.families.base import bridge_command
+    from aircraft.geo import Home
+    home = Home(40.0, -86.0, 180.0)
+    assert "--rest" not in bridge_command("ardupilot-json", 3, home, None)
+    cmd = bridge_command("px4-hil", 3, home, None, rest="step")
+    assert cmd[cmd.index("--rest") + 1] == "step"
+    fake = os.path.join(ROOT, "tests", "fake_px4")      # any path: the option is refused before the target
+    with pytest.raises(InputError) as e:
+        parse_spec(f"arducopter:{fake}?rest=maybe", where="--a")
+    assert str(e.value).startswith("--a: rest='maybe': expected hold") and "\n" not in str(e.value)
+    from aircraft.physics import PhysicsCore
+    with pytest.raises(ValueError, match="rest='maybe'"):
+        PhysicsCore(home, rest="maybe")
+
+
 def test_json_pipelined_mode_is_lockstep_shifted_by_one_frame():
     """--pipeline answers frame N with the step of frame N-1's PWM (stepped after answering N-1)."""
     lock, piped = _json_server(), _json_server(pipeline=True)

@@ -112,6 +112,12 @@ def test_real_arducopter_against_real_px4_smoke_three_flights(tmp_path):
         _check_run(run["b"], str(out / str(i) / "b" / "flight.tlog"))
         assert 8.0 < run["a"]["flight_time_s"] < 120.0 and 8.0 < run["b"]["flight_time_s"] < 120.0
         assert run["diff"] is not None and run["diff"] > 0.0
+        # the bridges held the vehicle at rest through each boot (no JSBSim step until the motors ran):
+        # ArduCopter's 45 s of settle at 800 Hz, PX4's 10 s at 250 Hz (measured 37,700 and 2,503 frames)
+        for side, rate, lo, hi in (("a", 800.0, 40.0, 60.0), ("b", 250.0, 5.0, 20.0)):
+            exit_line = (out / str(i) / side / "physics.stderr.log").read_text().rsplit("exit steps=", 1)[1]
+            rested = int(exit_line.split("rested=", 1)[1].split()[0])
+            assert lo < rested / rate < hi, (side, exit_line)
     assert d["diff_n"] == 3 and d["diff_std"] is not None
     # ArduCopter draws more on this mission (slower landing), by 10 to 60 % (measured 22-33 %)
     assert 0.10 < d["diff_mean"] < 0.60, d["diff_mean"]

@@ -80,6 +80,7 @@ def decode_servo(data: bytes) -> tuple[int, int, tuple[int, ...]] | None:
 
 
 _NO_TIME_SYNC = ',"no_time_sync":1'
+_STAMP = b'\n{"timestamp":'      # how every reply starts; its timestamp follows (%.17g)
 # %.17g is the shortest format that round-trips every double (the built-ins' client reads them back
 # exactly) and about twice as fast as repr; "nan"/"inf" are not JSON and are written as 0.
 _STATE = ('\n{"timestamp":%.17g,"imu":{"gyro":[%.17g,%.17g,%.17g],"accel_body":[%.17g,%.17g,%.17g]},'
@@ -237,7 +238,8 @@ class JsonServer:
 
         self.opts = opts
         self.follow_rate = opts.rate_hz is None
-        self.core = core or PhysicsCore(opts.home, opts.wind, rate_hz=opts.rate_hz or 400.0)
+        self.core = core or PhysicsCore(opts.home, opts.wind, rate_hz=opts.rate_hz or 400.0,
+                                        rest=getattr(opts, "rest", "hold"))
         self.no_time_sync = opts.no_time_sync
         self.encoder = ReplyEncoder(getattr(opts, "json_numbers", "exact"), opts.no_time_sync)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -258,6 +260,8 @@ class JsonServer:
             from aircraft.gate import Gate
             self.gate = Gate(opts.gate)
         self._stopper = lambda: False
+        self._rest_key = None            # the held rest state (its numbers) whose reply text is cached
+        self._rest_text = b""            # that reply after its timestamp
 
     def describe(self) -> str:
         rate = "rate=frame_rate" if self.follow_rate else f"rate={self.core.rate_hz:g}Hz"
@@ -265,8 +269,28 @@ class JsonServer:
                 + (f" numbers={self.encoder.numbers}" if self.encoder.numbers != "exact" else ""))
 
     def _reply(self, state) -> bytes:
-        v = self.core.vehicle
+        core = self.core
+        v = core.vehicle
+        if core.resting and core.rested:
+            return self._rest_reply(state, v)
         return self.encoder.encode(state, v.battery_voltage_v, v.battery_current_a)
+
+    def _rest_reply(self, state, v) -> bytes:
+        """The reply to a frame held at rest: only the timestamp moves, the rest of the text is cached.
+
+        The encoders write the timestamp first with %.17g and nothing after it depends on it, so the
+        bytes are the encoder's own for this state (tests/test_bridges.py checks it frame by frame).
+        """
+        key = (state.pos_ned, state.vel_ned, state.quat, state.gyro, state.accel_body, state.motor_current_a,
+               state.on_ground, state.wind_ned, v.battery_voltage_v, v.battery_current_a)
+        stamp = b"%.17g" % state.time_s
+        if key != self._rest_key:
+            text = self.encoder.encode(state, v.battery_voltage_v, v.battery_current_a)
+            head = _STAMP + stamp
+            if not text.startswith(head):
+                return text
+            self._rest_key, self._rest_text = key, text[len(head):]
+        return _STAMP + stamp + self._rest_text
 
     def handle(self, data: bytes, addr) -> bytes | None:
         """The reply to one datagram (None for a datagram that is not a servo packet)."""

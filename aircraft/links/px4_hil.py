@@ -209,7 +209,8 @@ class HilServer:
         from aircraft.sensors import Sensors
 
         self.opts = opts
-        self.core = core or PhysicsCore(opts.home, opts.wind, rate_hz=opts.rate_hz or DEFAULT_RATE_HZ)
+        self.core = core or PhysicsCore(opts.home, opts.wind, rate_hz=opts.rate_hz or DEFAULT_RATE_HZ,
+                                        rest=getattr(opts, "rest", "hold"))
         self._Sensors = Sensors
         self.sensors = Sensors(opts.seed)
         self.listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)

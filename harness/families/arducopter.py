@@ -121,7 +121,7 @@ class ArduCopter(Family):
     aliases = ("arducopterlike", "ardupilot")
     kind = "arducopter"
     link = "ardupilot-json"
-    options = ("params", "defaults", "speedup", "pipeline", "gate", "settle")
+    options = ("params", "defaults", "speedup", "pipeline", "gate", "settle", "rest")
     params_file = ARDUCOPTER_PARAMS
     settle_s = ARDUCOPTER_SETTLE_S
     max_instance = ARDUCOPTER_MAX_INSTANCE
@@ -153,7 +153,8 @@ class ArduCopter(Family):
         workdir = fresh_dir(os.path.join(run.log_dir, "arducopter"))
         run.started(run.start(bridge_command("ardupilot-json", instance, run.home, run.wind,
                                              rate_hz=arducopter_rate(spec), seed=run.seed, pipeline=pipelined(spec),
-                                             gate=run.gate, json_numbers="float32"),
+                                             gate=run.gate, json_numbers="float32",
+                                             rest=spec.option("rest", "hold") or "hold"),
                               "physics", death_signal="TERM"), "physics bridge", False)
         run.started(run.start_fresh(arducopter_command(spec, instance, run.gcs_port, run.home, workdir, run.speedup,
                                                        run.native_logs), "arducopter", cwd=workdir),

@@ -280,7 +280,7 @@ class Px4(Family):
     aliases = ("px4like",)
     kind = "px4"
     link = "px4-hil"
-    options = ("params", "defaults", "rate", "gate", "settle", "mavlink")
+    options = ("params", "defaults", "rate", "gate", "settle", "mavlink", "rest")
     params_file = PX4_PARAMS
     settle_s = PX4_SETTLE_S
     shared_build = ("CPSDIFF_PX4", "px4-main", "bin/px4")
@@ -309,7 +309,8 @@ class Px4(Family):
         remove_stale_socket(sock)              # a SIGKILLed PX4 of an earlier run leaves it behind
         run.launched.stale.append(sock)
         run.started(run.start(bridge_command("px4-hil", instance, run.home, run.wind, rate_hz=rate, seed=run.seed,
-                                             gate=run.gate) + ["--stale", sock], "physics", death_signal="TERM"),
+                                             gate=run.gate, rest=spec.option("rest", "hold") or "hold")
+                              + ["--stale", sock], "physics", death_signal="TERM"),
                     "physics bridge", False)
         cmd, env = prepare_px4(spec, instance, run.gcs_port, workdir, run.native_logs)
         run.launched.events = self.events(spec)

@@ -32,7 +32,10 @@ start; for ``builtin`` they must be parameters the built-in knows. Lower-case ke
   instances of PX4's px4-rc.mavlink (GCS, API/offboard on UDP 14540 + N, camera payload, gimbal);
 * ``speedup=X`` (arducopter): SIM_SPEEDUP (default 1000, i.e. as fast as the lockstep goes);
 * ``pipeline=1`` (arducopter): the bridge's ``--pipeline`` mode (physics stepped while ArduCopter
-  computes the next frame; one physics step of actuator latency; faster on two free cores).
+  computes the next frame; one physics step of actuator latency; faster on two free cores);
+* ``rest=hold|step`` (arducopter, px4): the bridge's ``--rest``: until the motors first run, hold
+  the vehicle at rest without stepping JSBSim (``hold``, default: the boot costs a reply per
+  frame) or step JSBSim every frame (``step``, as before 2026-12-18).
 
 Each run gets a clean working folder inside its log folder (ArduCopter: eeprom.bin, logs/,
 terrain/ start empty, and ``-w`` wipes the EEPROM too; PX4: a fresh rootfs and a private copy of
@@ -53,6 +56,7 @@ from pathlib import Path
 from urllib.parse import parse_qsl
 
 from aircraft.geo import Home
+from aircraft.physics import RESTS
 from aircraft.wind import Wind
 from harness.errors import InputError
 from harness.families import builtin_names, by_builtin, by_kind, families, kinds
@@ -104,6 +108,9 @@ def parse_spec(text: str, where: str = "controller") -> ControllerSpec:
     opts = dict(options)
     if opts.get("gate", "1") not in ("0", "1"):
         raise InputError(f"{where}: gate={opts['gate']!r}: expected 1 (hold the clock during set-up) or 0")
+    if opts.get("rest", "hold") not in RESTS:
+        raise InputError(f"{where}: rest={opts['rest']!r}: expected hold (the vehicle held at rest until the "
+                         f"motors run) or step (JSBSim stepped every frame)")
     if fam is None:
         names = builtin_names()
         if target not in names:
