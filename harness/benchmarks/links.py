@@ -13,13 +13,16 @@ the old way, measured in the same run (the machine is shared: compare within a r
   idle against a trivial responder (a precomputed resting state; the autopilot's own limit), and
   ``autopilot_cpu_ms*``: the autopilot's CPU (all its threads) per simulated second in those runs;
 * ``bridge_rtf`` / ``bridge_rtf_old``: idle against the bridge (the JsonServer / HilServer that `cpsdiff
-  physics` runs, in a thread here) with its new encoder (ArduCopter: float32 numbers; PX4: frames
-  packed by aircraft.links.mavlink_frames) and its old one (the 17-digit text; pymavlink's packing,
-  aircraft.links.reference); ``bridge_share`` / ``bridge_share_old`` = bridge / ceiling in %;
-  ``bridge_cpu_us`` / ``bridge_cpu_us_old``: the bridge thread's CPU per physics step;
+  physics` runs, in a thread here) stepping JSBSim every frame (``--rest step``: what a frame in
+  flight costs) with its new encoder (ArduCopter: float32 numbers; PX4: frames packed by
+  aircraft.links.mavlink_frames) and its old one (the 17-digit text; pymavlink's packing,
+  aircraft.links.reference); ``bridge_rtf_at_rest``: the new encoder with the vehicle held at rest
+  (``--rest hold``, the default: what a boot costs); ``bridge_share*`` = bridge / ceiling in %;
+  ``bridge_cpu_us*``: the bridge thread's CPU per physics step;
 * ``start_to_armed_s``, ``disarm_to_exit_s``: the fixed cost of one run of the smoke mission in wall
   seconds: from launching the processes to the armed vehicle (boot, readiness, upload, read-back, the
-  wait for the start time through the clock gate), and from the disarm to every process ended.
+  wait for the start time through the clock gate), and from the disarm to every process ended;
+  ``start_to_armed_s_step`` the same with ``?rest=step`` (JSBSim stepped through the boot).
 
 Idle runs alternate between the kinds, ROUNDS times; the best of each is reported (a shared machine
 only ever makes a run slower). CPU figures are the least sensitive to the machine's other load.
@@ -28,7 +31,8 @@ And for the pair, real ArduCopter against real PX4 on the paper's input space (r
 CAMPAIGN_EVALS evaluations), next to the built-in pair on the same inputs:
 
 * ``real.campaign.workersW.evaluations_per_min`` and ``builtin.campaign.workersW.evaluations_per_min``
-  for W = 1 and 2, and ``real.campaign.workersW.builtin_ratio`` (built-in / real).
+  for W = 1 and 2, and ``real.campaign.workersW.builtin_ratio`` (built-in / real);
+  ``real.campaign.workers2.evaluations_per_min_step``: the real campaign with ``?rest=step``.
 
 Nothing is yielded where neither binary is found.
 """
@@ -130,13 +134,16 @@ def _responder(stop: threading.Event, serve) -> threading.Thread:
     return t
 
 
-def _arducopter_idle(binary: str, log_dir: str, responder: str = "float32", native_logs: bool = False) -> Idle:
+def _arducopter_idle(binary: str, log_dir: str, responder: str = "float32", native_logs: bool = False,
+                     rest: str = "step") -> Idle:
     """ArduCopter idle on the ground at AC_RATE_HZ for CEILING_S against the bridge or a trivial responder.
 
     `responder`: "trivial" answers every servo packet with a precomputed resting state whose
     timestamp advances 1/frame_rate per new frame; "float32" / "exact" is the bridge (the JsonServer
     `cpsdiff physics` runs, in a thread of this process) with that ReplyEncoder, stepping JSBSim.
     `native_logs`: ArduCopter logs DataFlash (its default) or not (LOG_BACKEND_TYPE 0, as campaigns fly).
+    `rest`: the bridge's --rest; "step" (JSBSim every frame, what a frame in flight costs) unless the
+    figure is the boot's ("hold": disarmed on the ground the vehicle is held at rest).
     """
     from aircraft.physics import BridgeOptions, Stopper
     from aircraft.geo import Home
@@ -182,7 +189,8 @@ def _arducopter_idle(binary: str, log_dir: str, responder: str = "float32", nati
         count = lambda: frames[0]          # noqa: E731
         close = sock.close
     else:
-        server = JsonServer(BridgeOptions(instance=inst, home=home, rate_hz=AC_RATE_HZ, json_numbers=responder))
+        server = JsonServer(BridgeOptions(instance=inst, home=home, rate_hz=AC_RATE_HZ, json_numbers=responder,
+                                          rest=rest))
         stopper = Stopper()
 
         def serve(stop: threading.Event) -> None:
@@ -212,14 +220,15 @@ def _arducopter_idle(binary: str, log_dir: str, responder: str = "float32", nati
 
 
 def _px4_idle(build: str, log_dir: str, responder: str = "struct", mavlink: str = "lean",
-              native_logs: bool = False) -> Idle:
+              native_logs: bool = False, rest: str = "step") -> Idle:
     """PX4 idle on the ground for CEILING_S against the bridge or a trivial responder.
 
     `responder`: "trivial" answers each HIL_ACTUATOR_CONTROLS with the next resting HIL_SENSOR (a
     constant reading, the time advanced; a HIL_GPS every 0.1 s); "struct" / "pymavlink" is the
     bridge (a HilServer in a thread of this process) packing its frames with
     aircraft.links.mavlink_frames or with pymavlink (aircraft.links.reference). `mavlink` is the SPEC
-    option (lean, gcs, stock), `native_logs` the ULog logger (SDLOG_BACKEND 0 without it).
+    option (lean, gcs, stock), `native_logs` the ULog logger (SDLOG_BACKEND 0 without it), `rest` the
+    bridge's --rest (as for _arducopter_idle).
     """
     from pymavlink.dialects.v20 import common as mavlink_dialect
 
@@ -290,7 +299,7 @@ def _px4_idle(build: str, log_dir: str, responder: str = "struct", mavlink: str 
             lst.close()
     else:
         server = HilServer(BridgeOptions(link="px4-hil", instance=inst, home=Home(40.4222, -86.9322, 180.0),
-                                         rate_hz=1e6 / dt_us))
+                                         rate_hz=1e6 / dt_us, rest=rest))
         if responder == "pymavlink":
             server.batch = lambda state: pymavlink_batch(server, state)
         stopper = Stopper()
@@ -336,6 +345,9 @@ def _campaign_rate(scenario_file: str, specs: tuple[str, str] | None, workers: i
     summary = run_campaign(sc, "random", CAMPAIGN_EVALS, 1, db, workers=workers, instance_base=100)
     if summary.new != CAMPAIGN_EVALS:
         raise RuntimeError(f"{scenario_file}: {summary.new} of {CAMPAIGN_EVALS} evaluations flown")
+    broken = {k: n for k, n in summary.status_counts.get("pair", {}).items() if k in ("died", "error")}
+    if broken:           # a rate of runs that never flew would measure nothing
+        raise RuntimeError(f"{scenario_file}: evaluations that did not fly: {broken}")
     return 60.0 * summary.new / summary.wall_s
 
 
@@ -353,21 +365,26 @@ def real_autopilots() -> Iterator["Figure"]:
             flight = _flight_rtf(f"arducopter:{ac}", os.path.join(tmp, "flight"))
             flight_stock = _flight_rtf(f"arducopter:{ac}", os.path.join(tmp, "flight-stock"), native_logs=True)
             start, stop = smoke_fixed_cost(f"arducopter:{ac}", os.path.join(tmp, "cost"), 250)
+            start_step, _ = smoke_fixed_cost(f"arducopter:{ac}?rest=step", os.path.join(tmp, "cost-step"), 250)
             idle = _alternate({
                 "bridge": lambda d: _arducopter_idle(ac, d, "float32"),
+                "bridge_at_rest": lambda d: _arducopter_idle(ac, d, "float32", rest="hold"),
                 "bridge_old": lambda d: _arducopter_idle(ac, d, "exact"),
                 "ceiling": lambda d: _arducopter_idle(ac, d, "trivial"),
                 "ceiling_stock": lambda d: _arducopter_idle(ac, d, "trivial", native_logs=True)}, tmp)
         yield from _family_figures(Figure, "arducopter", flight, flight_stock, idle, ("ceiling_stock",), "frame")
         yield Figure("real.arducopter.start_to_armed_s", start, "s")
+        yield Figure("real.arducopter.start_to_armed_s_step", start_step, "s (JSBSim stepped at rest)")
         yield Figure("real.arducopter.disarm_to_exit_s", stop, "s")
     if px4:
         with tempfile.TemporaryDirectory(prefix="cpsdiff-bench-") as tmp:
             flight = _flight_rtf(f"px4:{px4}", os.path.join(tmp, "flight"))
             flight_stock = _flight_rtf(f"px4:{px4}?mavlink=stock", os.path.join(tmp, "flight-stock"), native_logs=True)
             start, stop = smoke_fixed_cost(f"px4:{px4}", os.path.join(tmp, "cost"), 251)
+            start_step, _ = smoke_fixed_cost(f"px4:{px4}?rest=step", os.path.join(tmp, "cost-step"), 251)
             idle = _alternate({
                 "bridge": lambda d: _px4_idle(px4, d, "struct"),
+                "bridge_at_rest": lambda d: _px4_idle(px4, d, "struct", rest="hold"),
                 "bridge_old": lambda d: _px4_idle(px4, d, "pymavlink"),
                 "ceiling": lambda d: _px4_idle(px4, d, "trivial"),
                 "ceiling_nolog_stock_mavlink": lambda d: _px4_idle(px4, d, "trivial", mavlink="stock"),
@@ -375,6 +392,7 @@ def real_autopilots() -> Iterator["Figure"]:
         yield from _family_figures(Figure, "px4", flight, flight_stock, idle,
                                    ("ceiling_nolog_stock_mavlink", "ceiling_stock"), "step")
         yield Figure("real.px4.start_to_armed_s", start, "s")
+        yield Figure("real.px4.start_to_armed_s_step", start_step, "s (JSBSim stepped at rest)")
         yield Figure("real.px4.disarm_to_exit_s", stop, "s")
     if ac and px4:
         specs = (f"arducopter:{ac}", f"px4:{px4}")
@@ -387,6 +405,9 @@ def real_autopilots() -> Iterator["Figure"]:
                 yield Figure(f"real.campaign.workers{workers}.evaluations_per_min", real, "eval/min")
                 yield Figure(f"builtin.campaign.workers{workers}.evaluations_per_min", builtin, "eval/min")
                 yield Figure(f"real.campaign.workers{workers}.builtin_ratio", builtin / real, "x")
+            step = _campaign_rate(os.path.join(root, "scenarios", "paper-real.yaml"),
+                                  tuple(s + "?rest=step" for s in specs), 2, os.path.join(tmp, "real-step.db"))
+            yield Figure("real.campaign.workers2.evaluations_per_min_step", step, "eval/min (JSBSim stepped at rest)")
 
 
 def _family_figures(Figure, family: str, flight: float, flight_stock: float, idle: dict[str, Idle],
@@ -405,10 +426,11 @@ def _family_figures(Figure, family: str, flight: float, flight_stock: float, idl
     for kind in stock_kinds:
         yield Figure(p + kind.replace("ceiling", "autopilot_cpu_ms"), 1e3 * idle[kind].autopilot_cpu_s,
                      "ms CPU per simulated s")
-    for kind, suffix in (("bridge", ""), ("bridge_old", "_old")):
+    bridges = (("bridge", ""), ("bridge_old", "_old"), ("bridge_at_rest", "_at_rest"))
+    for kind, suffix in bridges:
         yield Figure(p + "bridge_rtf" + suffix, idle[kind].rtf, "x real time")
-    for kind, suffix in (("bridge", ""), ("bridge_old", "_old")):
+    for kind, suffix in bridges:
         yield Figure(p + "bridge_share" + suffix, 100.0 * idle[kind].rtf / ceiling.rtf, "% of ceiling_rtf")
-    for kind, suffix in (("bridge", ""), ("bridge_old", "_old")):
+    for kind, suffix in bridges:
         yield Figure(p + "bridge_cpu_us" + suffix, idle[kind].responder_cpu_us, f"us CPU per {step}")
     yield Figure(p + "trivial_cpu_us", ceiling.responder_cpu_us, f"us CPU per {step}")
