@@ -481,6 +481,50 @@ def test_json_float32_numbers_are_read_by_sitl_as_the_exact_ones():
     assert shorter > 0.95 * len(cases) and 0 < short.exact_fallbacks < len(edges) + 10
 
 
+def test_the_c_float32_reply_is_the_python_one_byte_for_byte():
+    """aircraft/links/_json32.c (built by `make setup`) writes the Python encoder's bytes, or leaves the message
+    to it: flown states, random values of every magnitude, ties, subnormals, beyond float32, nan, inf, -0.0."""
+    import math
+    import random
+
+    from aircraft.links import ardupilot_json as J
+    from aircraft.vehicle import VehicleState
+
+    if J._json32 is None:
+        pytest.skip("the C module was not built (no C compiler at make setup); .ci/run requires it")
+    v, states = _flight_states(800.0, 3000, seed=4)
+    rnd = random.Random(11)
+    tie = 1.0 + 2.0 ** -24
+    edges = [0.0, -0.0, tie, -tie, math.nextafter(tie, 2.0), 2.0 ** -126, math.nextafter(2.0 ** -126, 0.0),
+             2.0 ** -150, 1e-40, 5e-324, 3.4028234663852886e38, 3.4028235677973366e38, 1e39, math.nan, math.inf,
+             -math.inf, 1.0, 12.6, 1.0 / 3.0, 1e300, -1e-310]
+
+    def value() -> float:
+        k = rnd.random()
+        if k < 0.05:
+            return rnd.choice(edges)
+        if k < 0.08:
+            return ((rnd.getrandbits(23) | 1 << 23) + 0.5) * 2.0 ** rnd.randint(-140, 100) * rnd.choice((1, -1))
+        return rnd.uniform(-1, 1) * 10.0 ** rnd.randint(-45, 38)
+
+    cases = [(s, v.battery_voltage_v, 0.37 * i) for i, s in enumerate(states)]
+    s0 = states[-1]
+    for _ in range(4000):
+        fields = dict(time_s=abs(value()) if rnd.random() < 0.9 else value(),
+                      gyro=(value(), s0.gyro[1], value()), accel_body=(s0.accel_body[0], value(), s0.accel_body[2]),
+                      pos_ned=(s0.pos_ned[0], value() if rnd.random() < 0.2 else 3.0, s0.pos_ned[2]),
+                      quat=(s0.quat[0], value(), s0.quat[2], s0.quat[3]), vel_ned=(value(), s0.vel_ned[1], value()),
+                      wind_ned=(0.0, value() if rnd.random() < 0.3 else 2.5, 0.0), on_ground=rnd.random() < 0.5)
+        st = VehicleState(**{f: getattr(s0, f) for f in VehicleState.__slots__ if f not in fields}, **fields)
+        cases.append((st, value() if rnd.random() < 0.2 else 12.6, value()))
+    for no_time_sync in (False, True):
+        c, py = J.ReplyEncoder("float32", no_time_sync), J.ReplyEncoder("float32", no_time_sync, compiled=False)
+        assert c.compiled and not py.compiled
+        for st, volts, amps in cases:
+            assert c.encode(st, volts, amps) == py.encode(st, volts, amps), (st, volts, amps)
+        assert c.exact_fallbacks == py.exact_fallbacks > 500
+
+
 # ---------------------------------------------------------------------- fake autopilots vs the bridge process
 def _start_bridge(link: str, instance: int, *extra: str) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "aircraft.bridge", "--link", link, "--instance", str(instance),

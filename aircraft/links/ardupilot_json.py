@@ -40,6 +40,11 @@ from typing import Sequence
 
 from aircraft.links import motors_from_pwm
 
+try:                     # the C build of the float32 reply (setup.py; optional: without it, the Python one)
+    from aircraft.links import _json32
+except ImportError:      # pragma: no cover - a machine without a C compiler at `make setup`
+    _json32 = None
+
 __all__ = ["SERVO16", "SERVO32", "MAGIC16", "MAGIC32", "BASE_PORT", "NUMBERS", "port_for", "encode_servo",
            "decode_servo", "encode_state", "float32_safe", "ReplyEncoder", "parse_reply", "JsonServer"]
 
@@ -170,9 +175,13 @@ class ReplyEncoder:
 
     Both formats keep the text of velocity_wind and battery.voltage from the last step while their
     bits stay the same (they only move with a gust): the same bytes, formatted once.
+
+    ``float32`` runs in C (aircraft/links/_json32.c, built by `make setup`) where that module was
+    built and `compiled` is true: the same bytes for every message it writes, and the messages it
+    does not (any value the Python code would write ``exact``) are left to the Python code.
     """
 
-    def __init__(self, numbers: str = "exact", no_time_sync: bool = False) -> None:
+    def __init__(self, numbers: str = "exact", no_time_sync: bool = False, compiled: bool = True) -> None:
         if numbers not in NUMBERS:
             raise ValueError(f"numbers={numbers!r}: expected one of {', '.join(NUMBERS)}")
         self.numbers = numbers
@@ -182,6 +191,13 @@ class ReplyEncoder:
         self._mid_key: bytes | None = None
         self._mid = ""
         self.encode = self._float32 if numbers == "float32" else self._exact
+        self._c = _json32.reply if (compiled and _json32 is not None) else None
+        self._suffix_b = self._suffix.encode()
+
+    @property
+    def compiled(self) -> bool:
+        """True if float32 replies are written by the C module."""
+        return self._c is not None and self.numbers == "float32"
 
     def _exact(self, state, battery_v: float, battery_a: float) -> bytes:
         g, a, p, q, v, w = state.gyro, state.accel_body, state.pos_ned, state.quat, state.vel_ned, state.wind_ned
@@ -196,6 +212,11 @@ class ReplyEncoder:
         return text.encode()
 
     def _float32(self, state, battery_v: float, battery_a: float) -> bytes:
+        c = self._c
+        if c is not None:
+            out = c(state, battery_v, battery_a, self._suffix_b)
+            if out is not None:
+                return out
         g, a, q, v, w = state.gyro, state.accel_body, state.quat, state.vel_ned, state.wind_ned
         f = (g[0], g[1], g[2], a[0], a[1], a[2], q[0], q[1], q[2], q[3], v[0], v[1], v[2], w[0], w[1], w[2],
              battery_v, battery_a)
@@ -266,7 +287,9 @@ class JsonServer:
     def describe(self) -> str:
         rate = "rate=frame_rate" if self.follow_rate else f"rate={self.core.rate_hz:g}Hz"
         return (rate + (" pipeline" if self.pipeline else " lockstep")
-                + (f" numbers={self.encoder.numbers}" if self.encoder.numbers != "exact" else ""))
+                + (f" numbers={self.encoder.numbers}" if self.encoder.numbers != "exact" else "")
+                + (" (C)" if self.encoder.compiled else "")
+                + ("" if self.core.rest_hold else " rest=step"))
 
     def _reply(self, state) -> bytes:
         core = self.core

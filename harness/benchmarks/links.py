@@ -16,7 +16,8 @@ the old way, measured in the same run (the machine is shared: compare within a r
   physics` runs, in a thread here) stepping JSBSim every frame (``--rest step``: what a frame in
   flight costs) with its new encoder (ArduCopter: float32 numbers; PX4: frames packed by
   aircraft.links.mavlink_frames) and its old one (the 17-digit text; pymavlink's packing,
-  aircraft.links.reference); ``bridge_rtf_at_rest``: the new encoder with the vehicle held at rest
+  aircraft.links.reference); ArduCopter's ``bridge_rtf_python``: the float32 encoder in Python where
+  its C build (aircraft/links/_json32.c) is used; ``bridge_rtf_at_rest``: the new encoder with the vehicle held at rest
   (``--rest hold``, the default: what a boot costs); ``bridge_share*`` = bridge / ceiling in %;
   ``bridge_cpu_us*``: the bridge thread's CPU per physics step;
 * ``start_to_armed_s``, ``disarm_to_exit_s``: the fixed cost of one run of the smoke mission in wall
@@ -140,7 +141,8 @@ def _arducopter_idle(binary: str, log_dir: str, responder: str = "float32", nati
 
     `responder`: "trivial" answers every servo packet with a precomputed resting state whose
     timestamp advances 1/frame_rate per new frame; "float32" / "exact" is the bridge (the JsonServer
-    `cpsdiff physics` runs, in a thread of this process) with that ReplyEncoder, stepping JSBSim.
+    `cpsdiff physics` runs, in a thread of this process) with that ReplyEncoder, stepping JSBSim;
+    "float32-python" the float32 encoder in Python where the C one (aircraft/links/_json32.c) was built.
     `native_logs`: ArduCopter logs DataFlash (its default) or not (LOG_BACKEND_TYPE 0, as campaigns fly).
     `rest`: the bridge's --rest; "step" (JSBSim every frame, what a frame in flight costs) unless the
     figure is the boot's ("hold": disarmed on the ground the vehicle is held at rest).
@@ -189,8 +191,12 @@ def _arducopter_idle(binary: str, log_dir: str, responder: str = "float32", nati
         count = lambda: frames[0]          # noqa: E731
         close = sock.close
     else:
-        server = JsonServer(BridgeOptions(instance=inst, home=home, rate_hz=AC_RATE_HZ, json_numbers=responder,
+        numbers = "float32" if responder == "float32-python" else responder
+        server = JsonServer(BridgeOptions(instance=inst, home=home, rate_hz=AC_RATE_HZ, json_numbers=numbers,
                                           rest=rest))
+        if responder == "float32-python":          # the Python encoder even where the C one was built
+            from aircraft.links.ardupilot_json import ReplyEncoder
+            server.encoder = ReplyEncoder("float32", compiled=False)
         stopper = Stopper()
 
         def serve(stop: threading.Event) -> None:
@@ -368,6 +374,7 @@ def real_autopilots() -> Iterator["Figure"]:
             start_step, _ = smoke_fixed_cost(f"arducopter:{ac}?rest=step", os.path.join(tmp, "cost-step"), 250)
             idle = _alternate({
                 "bridge": lambda d: _arducopter_idle(ac, d, "float32"),
+                "bridge_python": lambda d: _arducopter_idle(ac, d, "float32-python"),
                 "bridge_at_rest": lambda d: _arducopter_idle(ac, d, "float32", rest="hold"),
                 "bridge_old": lambda d: _arducopter_idle(ac, d, "exact"),
                 "ceiling": lambda d: _arducopter_idle(ac, d, "trivial"),
@@ -426,7 +433,8 @@ def _family_figures(Figure, family: str, flight: float, flight_stock: float, idl
     for kind in stock_kinds:
         yield Figure(p + kind.replace("ceiling", "autopilot_cpu_ms"), 1e3 * idle[kind].autopilot_cpu_s,
                      "ms CPU per simulated s")
-    bridges = (("bridge", ""), ("bridge_old", "_old"), ("bridge_at_rest", "_at_rest"))
+    bridges = tuple((k, s) for k, s in (("bridge", ""), ("bridge_python", "_python"), ("bridge_old", "_old"),
+                                        ("bridge_at_rest", "_at_rest")) if k in idle)
     for kind, suffix in bridges:
         yield Figure(p + "bridge_rtf" + suffix, idle[kind].rtf, "x real time")
     for kind, suffix in bridges:
