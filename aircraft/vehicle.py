@@ -374,6 +374,8 @@ class Vehicle:
         contact), so the state is the one after `reset` at the new time. A bridge answers an
         autopilot's boot (ArduCopter's 45 s before its EKF uses GPS) this way, at the cost of a reply.
         """
+        if self._gust is not None:
+            raise RuntimeError("a vehicle in a gust is not at rest: step it")
         n = self._steps + 1
         self._steps = n
         t = n * self.dt
