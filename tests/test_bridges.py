@@ -517,6 +517,8 @@ def test_the_c_float32_reply_is_the_python_one_byte_for_byte():
                       wind_ned=(0.0, value() if rnd.random() < 0.3 else 2.5, 0.0), on_ground=rnd.random() < 0.5)
         st = VehicleState(**{f: getattr(s0, f) for f in VehicleState.__slots__ if f not in fields}, **fields)
         cases.append((st, value() if rnd.random() < 0.2 else 12.6, value()))
+    listed = VehicleState(**{f: getattr(s0, f) for f in VehicleState.__slots__ if f != "gyro"}, gyro=list(s0.gyro))
+    cases += [(listed, 12.6, 3.0), (s0, 12, 3.0)]             # not tuples of floats: the Python encoder's
     for no_time_sync in (False, True):
         c, py = J.ReplyEncoder("float32", no_time_sync), J.ReplyEncoder("float32", no_time_sync, compiled=False)
         assert c.compiled and not py.compiled

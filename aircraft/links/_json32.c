@@ -19,16 +19,16 @@
 
 static PyObject *k_time, *k_gyro, *k_accel, *k_pos, *k_quat, *k_vel, *k_wind, *k_ground;
 
-/* The n floats of the tuple attribute `name` of `state` into out; -1 with an exception set. */
+/* The n floats of the tuple attribute `name` of `state` into out: 0; 1 if it is anything else (the
+ * Python encoder then takes the message); -1 with an exception set if the attribute is missing. */
 static int tuple_of(PyObject *state, PyObject *name, Py_ssize_t n, double *out)
 {
     PyObject *t = PyObject_GetAttr(state, name);
     if (t == NULL)
         return -1;
     if (!PyTuple_Check(t) || PyTuple_GET_SIZE(t) != n) {
-        PyErr_Format(PyExc_TypeError, "state.%U: expected a tuple of %zd numbers", name, n);
         Py_DECREF(t);
-        return -1;
+        return 1;
     }
     for (Py_ssize_t i = 0; i < n; i++) {
         PyObject *x = PyTuple_GET_ITEM(t, i);

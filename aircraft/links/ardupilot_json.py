@@ -110,6 +110,7 @@ _F18 = struct.Struct("<18f")
 _D18 = struct.Struct("<18d")
 _LOW_WORDS = struct.Struct("<" + "I4x" * 18)      # the low 32 bits of each of 18 packed doubles
 _D4 = struct.Struct("<4d")
+_D2 = struct.Struct("<2d")
 _LOW29, _TIE29 = (1 << 29) - 1, 1 << 28          # the double's bits below float32 precision; their tie
 _TIE_WORDS = frozenset(_TIE29 | k << 29 for k in range(8))   # low words whose 29 low bits are the tie
 _FLT_MIN = 2.0 ** -126                            # the smallest normal float32
@@ -304,15 +305,20 @@ class JsonServer:
         The encoders write the timestamp first with %.17g and nothing after it depends on it, so the
         bytes are the encoder's own for this state (tests/test_bridges.py checks it frame by frame).
         """
-        key = (state.pos_ned, state.vel_ned, state.quat, state.gyro, state.accel_body, state.motor_current_a,
-               state.on_ground, state.wind_ned, v.battery_voltage_v, v.battery_current_a)
+        # the same tuples (Vehicle.rest keeps them) and the same battery bits: equality would take
+        # -0.0 for 0.0, whose text differs
+        src = (state.pos_ned, state.vel_ned, state.quat, state.gyro, state.accel_body, state.wind_ned)
+        battery = _D2.pack(v.battery_voltage_v, v.battery_current_a)
         stamp = b"%.17g" % state.time_s
-        if key != self._rest_key:
+        k = self._rest_key
+        if not (k is not None and k[1] == battery and k[2] is state.on_ground and k[0][0] is src[0]
+                and k[0][1] is src[1] and k[0][2] is src[2] and k[0][3] is src[3] and k[0][4] is src[4]
+                and k[0][5] is src[5]):
             text = self.encoder.encode(state, v.battery_voltage_v, v.battery_current_a)
             head = _STAMP + stamp
             if not text.startswith(head):
                 return text
-            self._rest_key, self._rest_text = key, text[len(head):]
+            self._rest_key, self._rest_text = (src, battery, state.on_ground), text[len(head):]
         return _STAMP + stamp + self._rest_text
 
     def handle(self, data: bytes, addr) -> bytes | None:
