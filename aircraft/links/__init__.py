@@ -4,7 +4,8 @@ Two links, the two that real SITL autopilots speak (facts in ../shared/PROTOCOLS
 
 * ``ardupilot-json`` (:mod:`aircraft.links.ardupilot_json`): ArduPilot SITL's "JSON" backend.
   The autopilot sends a binary servo packet to UDP 9002 + 10 x instance; the physics steps once
-  and answers with one line of compact JSON (lockstep on frame_count).
+  and answers with one line of compact JSON (lockstep on frame_count). Its float32 reply line is
+  written in C where ``make setup`` built :mod:`aircraft.links._json32` (the same bytes).
 * ``px4-hil`` (:mod:`aircraft.links.px4_hil`): PX4's simulator MAVLink link. The physics is
   the TCP server on 4560 + instance; it sends HIL_SENSOR / HIL_GPS / HIL_STATE_QUATERNION and
   steps when HIL_ACTUATOR_CONTROLS answers (lockstep on time_usec).
