@@ -33,7 +33,7 @@ import signal
 import sys
 
 from aircraft.cli_args import add_environment_arguments, environment_from_args
-from aircraft.physics import BridgeOptions, PhysicsCore, Stopper, remove_when_stale
+from aircraft.physics import RESTS, BridgeOptions, PhysicsCore, Stopper, remove_when_stale
 
 __all__ = ["PhysicsCore", "BridgeOptions", "Stopper", "remove_when_stale", "add_arguments", "options_from_args", "serve", "run",
            "main"]
@@ -67,7 +67,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--pipeline", action="store_true",
                    help="ardupilot-json: step the physics while the autopilot computes (answers carry the "
                         "previous frame's PWM: one physics step of actuator latency); off: strict lockstep")
-    p.add_argument("--rest", choices=["hold", "step"], default="hold",
+    p.add_argument("--rest", choices=list(RESTS), default="hold",
                    help="until the motors first run after a (re)start: hold the vehicle at rest (the clock "
                         "advances, JSBSim is not stepped: it would move the resting vehicle by less than 1e-7 m "
                         "a minute; default) or step JSBSim every frame as in flight")

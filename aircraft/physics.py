@@ -108,20 +108,21 @@ class PhysicsCore:
         then on every frame steps JSBSim, from the state it rested in.
         """
         v = self.vehicle
-        if self.resting:
+        if not self.gust_started:              # no motor has run since the (re)start (resting implies it)
             if not (motors[0] > 0.0 or motors[1] > 0.0 or motors[2] > 0.0 or motors[3] > 0.0):
-                self.fresh = False
-                self.steps += 1
-                self.rested += 1
-                return v.rest()
-            self.resting = False
-        if not self.gust_started and (motors[0] > 0.0 or motors[1] > 0.0 or motors[2] > 0.0 or motors[3] > 0.0):
-            self.gust_started = True
-            w = self.wind
-            if w is not None and w.gust is not None:
-                g = w.gust
-                v.set_wind(Wind(w.direction_deg, w.speed_mps,
-                                Gust(g.direction_deg, g.speed_mps, g.duration_s, g.start_s + v.time_s)))
+                if self.resting:
+                    self.fresh = False
+                    self.steps += 1
+                    self.rested += 1
+                    return v.rest()
+            else:
+                self.resting = False
+                self.gust_started = True
+                w = self.wind
+                if w is not None and w.gust is not None:
+                    g = w.gust
+                    v.set_wind(Wind(w.direction_deg, w.speed_mps,
+                                    Gust(g.direction_deg, g.speed_mps, g.duration_s, g.start_s + v.time_s)))
         self.fresh = False
         self.steps += 1
         return v.step(motors)

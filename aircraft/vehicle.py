@@ -316,7 +316,7 @@ class Vehicle:
                 self._gust_ne = from_direction_to_ned(g.direction_deg, 1.0)
         if hasattr(self, "_wind_set"):
             self._apply_wind(self.time_s)
-            self.state = _replace_wind(self.state, self._wind_ned)
+            self.state = _copy(self.state, self.state.time_s, self._wind_ned)
 
     def wind_at(self, t: float) -> tuple[float, float, float]:
         """Wind (NED m/s, where the air goes) of the current setting at simulation time `t`."""
@@ -381,8 +381,7 @@ class Vehicle:
         t = n * self.dt
         self.time_s = t
         s = self.state
-        self.state = s = VehicleState(t, s.lat_deg, s.lon_deg, s.alt_m, s.pos_ned, s.vel_ned, s.quat, s.euler, s.gyro,
-                                      s.accel_body, s.motor_rpm, s.motor_current_a, s.on_ground, s.wind_ned)
+        self.state = s = _copy(s, t, s.wind_ned)
         return s
 
     def _read(self, t: float) -> VehicleState:
@@ -459,6 +458,7 @@ class Vehicle:
         return self.static_thrust_n(1.0) / (self.mass_kg * _G0)
 
 
-def _replace_wind(s: VehicleState, w: tuple[float, float, float]) -> VehicleState:
-    return VehicleState(s.time_s, s.lat_deg, s.lon_deg, s.alt_m, s.pos_ned, s.vel_ned, s.quat, s.euler,
+def _copy(s: VehicleState, t: float, w: tuple[float, float, float]) -> VehicleState:
+    """`s` at time `t` in wind `w` (the same tuples otherwise)."""
+    return VehicleState(t, s.lat_deg, s.lon_deg, s.alt_m, s.pos_ned, s.vel_ned, s.quat, s.euler,
                         s.gyro, s.accel_body, s.motor_rpm, s.motor_current_a, s.on_ground, w)

@@ -295,7 +295,7 @@ class JsonServer:
     def _reply(self, state) -> bytes:
         core = self.core
         v = core.vehicle
-        if core.resting and core.rested:
+        if core.resting:
             return self._rest_reply(state, v)
         return self.encoder.encode(state, v.battery_voltage_v, v.battery_current_a)
 

@@ -154,7 +154,7 @@ class ArduCopter(Family):
         run.started(run.start(bridge_command("ardupilot-json", instance, run.home, run.wind,
                                              rate_hz=arducopter_rate(spec), seed=run.seed, pipeline=pipelined(spec),
                                              gate=run.gate, json_numbers="float32",
-                                             rest=spec.option("rest", "hold") or "hold"),
+                                             rest=spec.option("rest")),
                               "physics", death_signal="TERM"), "physics bridge", False)
         run.started(run.start_fresh(arducopter_command(spec, instance, run.gcs_port, run.home, workdir, run.speedup,
                                                        run.native_logs), "arducopter", cwd=workdir),

@@ -203,10 +203,11 @@ def builtin_command(spec: ControllerSpec, instance: int, gcs_port: int, seed: in
 
 def bridge_command(link: str, instance: int, home: Home, wind: Wind | None, rate_hz: float | None = None,
                    seed: int = 0, pipeline: bool = False, gate: tuple[str, int] | None = None,
-                   json_numbers: str = "exact", rest: str = "hold") -> list[str]:
+                   json_numbers: str = "exact", rest: str | None = None) -> list[str]:
     """The command line of `cpsdiff physics` serving one link for one instance (held by `gate` if given).
 
-    `rest`: the bridge's --rest (hold the vehicle at rest until the motors first run, or step JSBSim).
+    `rest`: the bridge's --rest (hold the vehicle at rest until the motors first run, or step JSBSim);
+    None or empty (a SPEC without ``rest=``): the bridge's default, hold.
 
     `json_numbers` (ardupilot-json): "float32" for a real ArduCopter, whose parser keeps floats (the
     values it reads are the same, the reply is cheaper to write); "exact" for the built-ins' client.
@@ -221,6 +222,6 @@ def bridge_command(link: str, instance: int, home: Home, wind: Wind | None, rate
         cmd += ["--json-numbers", json_numbers]
     if gate is not None:
         cmd += ["--gate", f"{gate[0]}:{gate[1]}"]
-    if rest != "hold":
+    if rest and rest != "hold":
         cmd += ["--rest", rest]
     return cmd + wind_args(wind)

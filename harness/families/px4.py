@@ -150,9 +150,14 @@ def _px4_params(spec: ControllerSpec, native_logs: bool = True) -> list[tuple[st
     return params
 
 
+def _param_set_lines(params: list[tuple[str, str]]) -> list[str]:
+    """`param set NAME VALUE` lines, as px4-rc.params takes them."""
+    return [f"param set {name} {value}" for name, value in params]
+
+
 def _px4_param_lines(spec: ControllerSpec, native_logs: bool = True) -> list[str]:
     """`param set NAME VALUE` lines of _px4_params, for px4-rc.params."""
-    return [f"param set {name} {value}" for name, value in _px4_params(spec, native_logs)]
+    return _param_set_lines(_px4_params(spec, native_logs))
 
 
 def _px4_file_params(path: str) -> list[tuple[str, str]]:
@@ -247,8 +252,8 @@ def prepare_px4(spec: ControllerSpec, instance: int, gcs_port: int, workdir: str
     params = _px4_params(spec, native_logs)
     with open(rc_params, "a") as f:
         f.write("\n# cpsdiff: frame parameters, params=FILE, ?NAME=value overrides\n")
-        for name, value in params:
-            f.write(f"param set {name} {value}\n")
+        for line in _param_set_lines(params):
+            f.write(line + "\n")
     rc_mavlink = os.path.join(etc, "init.d-posix", "px4-rc.mavlink")
     if os.path.isfile(rc_mavlink):
         with open(rc_mavlink) as f:
@@ -309,7 +314,7 @@ class Px4(Family):
         remove_stale_socket(sock)              # a SIGKILLed PX4 of an earlier run leaves it behind
         run.launched.stale.append(sock)
         run.started(run.start(bridge_command("px4-hil", instance, run.home, run.wind, rate_hz=rate, seed=run.seed,
-                                             gate=run.gate, rest=spec.option("rest", "hold") or "hold")
+                                             gate=run.gate, rest=spec.option("rest"))
                               + ["--stale", sock], "physics", death_signal="TERM"),
                     "physics bridge", False)
         cmd, env = prepare_px4(spec, instance, run.gcs_port, workdir, run.native_logs)
