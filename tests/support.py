@@ -13,12 +13,14 @@ class LossyRelay:
 
     The vehicle is told to send to `vehicle_side_port`; the relay forwards to the ground station at
     `gcs_port` from its other socket, and relays replies back to wherever the vehicle sent from.
+    Each direction draws from its own seeded generator, so which of its packets are dropped does not
+    depend on how the two directions' packets interleave in time.
     """
 
     def __init__(self, gcs_port: int, drop: float = 0.1, seed: int = 1):
         self.gcs = ("127.0.0.1", gcs_port)
         self.drop = drop
-        self.rng = random.Random(seed)
+        self.rngs = (random.Random(2 * seed), random.Random(2 * seed + 1))   # vehicle -> GCS, GCS -> vehicle
         self.vside = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.vside.bind(("127.0.0.1", 0))
         self.gside = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -42,7 +44,7 @@ class LossyRelay:
                 if up:
                     self.vehicle = addr
                 d = 0 if up else 1
-                if self.rng.random() < self.drop:
+                if self.rngs[d].random() < self.drop:
                     self.dropped[d] += 1
                     continue
                 self.passed[d] += 1
