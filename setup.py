@@ -1,10 +1,20 @@
-"""The one compiled module: aircraft/links/_json32.c (the ardupilot-json float32 reply, same bytes as Python).
+"""The compiled modules, each the same results as the Python it stands in for:
 
-Optional: without a C compiler or Python's headers `make setup` still succeeds and the bridge uses
-the Python encoder (aircraft/links/ardupilot_json.py says which one it runs: `JsonServer.describe`).
+* aircraft/links/_json32.c: the ardupilot-json float32 reply (the same bytes as Python's encoder);
+* aircraft/_vehicle.c: Vehicle.step's JSBSim step and state read (the same VehicleState, bit for bit).
+
+Optional: without a C compiler or Python's headers `make setup` still succeeds and the Python code
+runs (the bridge says which encoder it runs: `JsonServer.describe`; `Vehicle.compiled`).
 Everything else is in pyproject.toml.
 """
 from setuptools import Extension, setup
 
+# no fused multiply-add; cos and sin are glibc's own calls, as math.cos / math.sin make them (not
+# folded, not merged into sincos)
+_FLAGS = ["-O2", "-ffp-contract=off"]
+_LIBM = ["-fno-builtin-cos", "-fno-builtin-sin", "-fno-builtin-sincos"]
+
 setup(ext_modules=[Extension("aircraft.links._json32", ["aircraft/links/_json32.c"], optional=True,
-                             extra_compile_args=["-O2", "-ffp-contract=off"])])
+                             extra_compile_args=_FLAGS),
+                   Extension("aircraft._vehicle", ["aircraft/_vehicle.c"], optional=True,
+                             extra_compile_args=_FLAGS + _LIBM)])

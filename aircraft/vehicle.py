@@ -16,6 +16,9 @@ Python and written into JSBSim's ``atmosphere/wind-{north,east,down}-fps`` (the 
 once, the gust profile at every step of its window). JSBSim's own ``atmosphere/cosine-gust/*``
 is not used: it would have to be triggered at the start time from here anyway, and computing
 the profile directly keeps the gust's shape and timing exact and visible in ``state.wind_ned``.
+
+Where `make setup` built aircraft/_vehicle.c, `step` runs there (`compiled`): the same operations
+in the same order, the same VehicleState bit for bit (tests/test_vehicle.py compares both).
 """
 from __future__ import annotations
 
@@ -27,6 +30,11 @@ from pathlib import Path
 from typing import Sequence
 
 import jsbsim
+
+try:                     # Vehicle.step's JSBSim step and state read in C (setup.py; optional: else Python)
+    from aircraft import _vehicle
+except ImportError:      # pragma: no cover - a machine without a C compiler at `make setup`
+    _vehicle = None
 
 from aircraft.geo import Home, earth_radii
 from aircraft.wind import Gust, Wind, from_direction_to_ned
@@ -196,7 +204,7 @@ class Vehicle:
     """
 
     def __init__(self, home: Home, *, rate_hz: float = 400.0, wind: Wind | None = None,
-                 model: str = "iris_plus") -> None:
+                 model: str = "iris_plus", compiled: bool = True) -> None:
         if not rate_hz > 0.0:
             raise ValueError(f"rate_hz must be positive, got {rate_hz!r}")
         model_dir = MODELS_DIR / model
@@ -204,6 +212,7 @@ class Vehicle:
             raise ValueError(f"unknown vehicle model {model!r}: no file {model_dir / (model + '.xml')}")
         self.home = home
         self.model = model
+        self._use_c = compiled and _vehicle is not None
         self.rate_hz = float(rate_hz)
         self.dt = 1.0 / self.rate_hz
         self._model_dir = model_dir
@@ -280,6 +289,15 @@ class Vehicle:
         self._get = tuple(node(p).get_double_value for p in paths)
         self._read_fn = _make_reader(self._get, self.home, self._deg_n, self._deg_e)
         self._run = fdm.run
+        h = self.home
+        self._c_step = (_vehicle.Stepper(self._esc_set, fdm.run, self._get, (h.lat_deg, h.lon_deg, h.alt_m),
+                                         self._deg_n, self._deg_e, VehicleState).step
+                        if self._use_c else None)
+
+    @property
+    def compiled(self) -> bool:
+        """True if `step` runs in C (aircraft/_vehicle.c)."""
+        return self._c_step is not None
 
     def reset(self) -> None:
         """Back to rest on the ground at home, motors off, time 0 (the wind setting is kept)."""
@@ -343,6 +361,18 @@ class Vehicle:
     # ------------------------------------------------------------------ stepping
     def step(self, motors: Sequence[float]) -> VehicleState:
         """Set the four ESC commands (0..1, canonical order), advance one step of `dt`, return the state."""
+        c = self._c_step
+        if c is not None:
+            if self._gust is not None:
+                self._apply_wind(self.time_s)
+            n = self._steps + 1
+            t = n * self.dt
+            r = c(motors, t, self._wind_ned)      # None: not four floats, the Python step below
+            if r is not None:
+                self._steps = n
+                self.time_s = t
+                self.state, self._cmd = r
+                return self.state
         m0, m1, m2, m3 = motors
         # NaN maps to 0 (motor off: NaN > 0 is false); JSBSim clips to 0..1 as well
         m0 = m0 if m0 > 0.0 else 0.0

@@ -275,3 +275,47 @@ def test_a_crash_ends_at_rest_on_the_airframe_not_below_the_ground() -> None:
     assert -s.pos_ned[2] > 0.02                                 # CG above the ground, on arms/legs
     assert max(abs(x) for x in s.vel_ned) < 1e-3
     assert all(math.isfinite(x) for x in (*s.pos_ned, *s.vel_ned, *s.quat))
+
+
+def _bits(state) -> list:
+    """Every field of a VehicleState, floats as their bits (so -0.0 and 0.0 differ, NaN equals NaN)."""
+    out = []
+    for name in state.__slots__:
+        x = getattr(state, name)
+        for y in (x if isinstance(x, tuple) else (x,)):
+            out.append((type(y).__name__, y.hex() if isinstance(y, float) else y))
+    return out
+
+
+@pytest.mark.parametrize("rate_hz", [400.0, 800.0])
+def test_the_c_step_is_the_python_step_bit_for_bit(rate_hz: float) -> None:
+    """aircraft/_vehicle.c against Vehicle.step's Python: motors off, random flight, NaN and out-of-range
+    commands, a gust, a reset; every state field's bits, the clipped commands and the pack current."""
+    import random
+
+    from aircraft import vehicle as vehicle_module
+    if vehicle_module._vehicle is None:
+        pytest.skip("aircraft/_vehicle.c not built (make setup builds it where a C compiler is)")
+    wind = Wind(30.0, 4.0, Gust(120.0, 3.0, 1.0, 0.5))
+    home = Home(40.4222, -86.9322, 180.0)
+    c, py = Vehicle(home, rate_hz=rate_hz, wind=wind), Vehicle(home, rate_hz=rate_hz, wind=wind, compiled=False)
+    assert c.compiled and not py.compiled
+    rnd = random.Random(7)
+    for i in range(2400):
+        if i == 1200:
+            c.reset()
+            py.reset()
+        if i % 1200 < 100:
+            m = OFF
+        elif rnd.random() < 0.02:
+            m = (float("nan"), 1.5, -0.2, 1.0)
+        else:
+            m = tuple(0.55 + rnd.uniform(-0.1, 0.25) for _ in range(4))
+        a, b = c.step(m), py.step(m)
+        assert _bits(a) == _bits(b), f"step {i}"
+        assert a.wind_ned is c._wind_ned
+        assert c._cmd == py._cmd and c.battery_current_a.hex() == py.battery_current_a.hex()
+    assert c.time_s == py.time_s and c.state.time_s > 0.0
+    # anything but four floats goes through the Python step: the same state again
+    m = [0.6, 0.6, 0.6, 1]
+    assert _bits(c.step(m)) == _bits(py.step(m))
