@@ -527,6 +527,74 @@ def test_the_c_float32_reply_is_the_python_one_byte_for_byte():
         assert c.exact_fallbacks == py.exact_fallbacks > 500
 
 
+def test_the_c_servo_packet_reader_is_the_python_one():
+    """servo_reader() in C against decode_servo + motors_from_pwm: 16 and 32 channels, pwm 0 (unused), below
+    1000, above 2000, every frame_rate and frame_count width; anything else (bad magic, length) is None."""
+    import random
+
+    from aircraft.links import ardupilot_json as J
+
+    if J._json32 is None:
+        pytest.skip("the C module was not built (no C compiler at make setup); .ci/run requires it")
+    c, py = J.servo_reader(), J.servo_reader(compiled=False)
+    assert c is not py and py is J.servo_motors
+    rnd = random.Random(9)
+    packets = [b"", b"\x1aH", bytes(40), bytes(72), J.encode_servo(800, 3, [1500] * 4)[:-1] + b"\x00\x00"]
+    for _ in range(3000):
+        n = rnd.choice((4, 8, 16, 20, 32))
+        pwm = [rnd.choice((0, rnd.randint(1, 999), rnd.randint(1000, 2000), rnd.randint(2001, 65535))) for _ in range(n)]
+        packets.append(J.encode_servo(rnd.randint(0, 65535), rnd.getrandbits(32), pwm))
+    packets += [p[:-2] for p in packets[-50:]] + [b"\x00" + p[1:] for p in packets[-50:]]
+    decoded = 0
+    for p in packets:
+        a, b = c(p), py(p)
+        assert a == b and repr(a) == repr(b), p
+        decoded += a is not None
+    assert decoded >= 3000
+
+
+def test_the_c_nine_digit_numbers_are_python_s_text():
+    """_json32's own %.9g writer against Python's '%.9g' on float32 values: random bit patterns of every
+    exponent, decimal ties (rounded to even), the neighbours of powers of ten (where the exponent or
+    the notation changes, and where rounding carries into a new digit), -0.0; outside its range None."""
+    import random
+    import struct
+
+    from aircraft.links import ardupilot_json as J
+
+    if J._json32 is None:
+        pytest.skip("the C module was not built (no C compiler at make setup); .ci/run requires it")
+    f32 = struct.Struct("<f")
+
+    def as_f32(bits: int) -> float:
+        return f32.unpack(struct.pack("<I", bits))[0]
+
+    def near(x: float) -> list[float]:
+        b = struct.unpack("<I", f32.pack(x))[0]
+        return [as_f32(b + k) for k in range(-3, 4)]
+
+    rnd = random.Random(5)
+    values = [0.0, -0.0, 0.5, 1.0, 100.0, 123456792.0, 1e-4, 1e-5, 9.5367431640625e-07]
+    values += [x for k in range(-22, 22) for x in near(10.0 ** k) + near(-(10.0 ** k)) + near(9.9999999 * 10.0 ** k)]
+    values += [as_f32(rnd.getrandbits(32)) for _ in range(60000)]
+    # m / 512 in [1, 10), m odd: ten significant digits ending in 5, a tie at nine (1.001953125 -> 1.00195312)
+    ties = [m / 512.0 for m in range(513, 5120, 2)]
+    values += ties + [-x * 2.0 ** 10 for x in ties]
+    values = [f32.unpack(f32.pack(x))[0] for x in values]  # all float32 values (the reply's nine-digit numbers)
+    assert b"%.9g" % ties[0] == b"1.00195312" and b"%.9g" % ties[2] == b"1.00976562"
+    written = 0
+    for x in values:
+        if x != x or x in (float("inf"), float("-inf")) or (x != 0.0 and abs(x) < 2.0 ** -126):
+            continue                                      # never formatted here: the Python encoder's
+        got = J._json32.format9(x)
+        if 1e-23 < abs(x) < 1e22 or x == 0.0:
+            assert got == b"%.9g" % x, (x.hex(), got)
+            written += 1
+        else:
+            assert got is None or got == b"%.9g" % x, x.hex()
+    assert written > 40000
+
+
 # ---------------------------------------------------------------------- fake autopilots vs the bridge process
 def _start_bridge(link: str, instance: int, *extra: str) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "aircraft.bridge", "--link", link, "--instance", str(instance),

@@ -32,13 +32,14 @@ no_time_sync 1 only when asked for (it also makes SITL default AHRS_EKF_TYPE to 
 """
 from __future__ import annotations
 
+import functools
 import json
 import math
 import socket
 import struct
-from typing import Sequence
+from typing import Callable, Sequence
 
-from aircraft.links import motors_from_pwm
+from aircraft.links import ARDUPILOT_CHANNEL_OF_MOTOR, PWM_MAX, PWM_MIN, motors_from_pwm
 
 try:                     # the C build of the float32 reply (setup.py; optional: without it, the Python one)
     from aircraft.links import _json32
@@ -46,7 +47,8 @@ except ImportError:      # pragma: no cover - a machine without a C compiler at 
     _json32 = None
 
 __all__ = ["SERVO16", "SERVO32", "MAGIC16", "MAGIC32", "BASE_PORT", "NUMBERS", "port_for", "encode_servo",
-           "decode_servo", "encode_state", "float32_safe", "ReplyEncoder", "parse_reply", "JsonServer"]
+           "decode_servo", "servo_motors", "servo_reader", "encode_state", "float32_safe", "ReplyEncoder",
+           "parse_reply", "JsonServer"]
 
 SERVO16 = struct.Struct("<HHI16H")
 SERVO32 = struct.Struct("<HHI32H")
@@ -82,6 +84,21 @@ def decode_servo(data: bytes) -> tuple[int, int, tuple[int, ...]] | None:
         if v[0] == MAGIC32:
             return v[1], v[2], v[3:]
     return None
+
+
+def servo_motors(data: bytes) -> tuple[int, int, tuple[float, float, float, float]] | None:
+    """(frame_rate, frame_count, motor commands 0..1) of a servo packet, or None if it is not one."""
+    pkt = decode_servo(data)
+    if pkt is None:
+        return None
+    return pkt[0], pkt[1], motors_from_pwm(pkt[2])
+
+
+def servo_reader(compiled: bool = True) -> Callable[[bytes], tuple | None]:
+    """servo_motors, in C where aircraft/links/_json32.c was built (the same numbers, one pass)."""
+    if compiled and _json32 is not None:
+        return functools.partial(_json32.servo, ARDUPILOT_CHANNEL_OF_MOTOR, PWM_MIN, float(PWM_MAX - PWM_MIN))
+    return servo_motors
 
 
 _NO_TIME_SYNC = ',"no_time_sync":1'
@@ -264,6 +281,7 @@ class JsonServer:
                                         rest=getattr(opts, "rest", "hold"))
         self.no_time_sync = opts.no_time_sync
         self.encoder = ReplyEncoder(getattr(opts, "json_numbers", "exact"), opts.no_time_sync)
+        self._servo = servo_reader()
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self.sock.bind((opts.host, opts.port if opts.port is not None else port_for(opts.instance)))
@@ -323,12 +341,12 @@ class JsonServer:
 
     def handle(self, data: bytes, addr) -> bytes | None:
         """The reply to one datagram (None for a datagram that is not a servo packet)."""
-        pkt = decode_servo(data)
+        pkt = self._servo(data)
         core = self.core
         if pkt is None:
             core.bad_packets += 1
             return None
-        frame_rate, count, pwm = pkt
+        frame_rate, count, motors = pkt
         core.heard()
         last = self.last_count
         if last is None or count < last or (count == 0 and addr != self.last_addr):
@@ -339,7 +357,7 @@ class JsonServer:
             self._frame_rate = frame_rate
             self.last_count, self.last_addr = count, addr
             self.last_reply = self._reply(core.state)
-            self._pending = pwm if self.pipeline else None
+            self._pending = motors if self.pipeline else None
             return self.last_reply
         if count == last:
             core.duplicates += 1
@@ -351,7 +369,7 @@ class JsonServer:
         if self.pipeline:
             # answer with the state stepped (after the previous answer) from the previous frame's
             # PWM; this frame's PWM is stepped after the answer is sent (after_send)
-            self._pending = pwm
+            self._pending = motors
             self.last_reply = self._next_reply
             return self.last_reply
         gate = self.gate
@@ -359,15 +377,15 @@ class JsonServer:
             t = core.vehicle.time_s
             if not gate.hold(t, t + core.dt, self._stopper):
                 return None
-        self.last_reply = reply = self._reply(core.step(motors_from_pwm(pwm)))
+        self.last_reply = reply = self._reply(core.step(motors))
         return reply
 
     def after_send(self) -> None:
         """Pipelined mode: step the physics with the PWM just received while the autopilot computes."""
-        pwm = self._pending
-        if pwm is not None:
+        motors = self._pending
+        if motors is not None:
             self._pending = None
-            self._next_reply = self._reply(self.core.step(motors_from_pwm(pwm)))
+            self._next_reply = self._reply(self.core.step(motors))
 
     def serve(self, stopper) -> None:
         """Answer packets until stopped: one blocking recvfrom per frame (SO_RCVTIMEO wakes it for checks)."""
