@@ -1,10 +1,12 @@
 """The compiled modules, each the same results as the Python it stands in for:
 
 * aircraft/links/_json32.c: the ardupilot-json float32 reply (the same bytes as Python's encoder);
-* aircraft/_vehicle.c: Vehicle.step's JSBSim step and state read (the same VehicleState, bit for bit).
+* aircraft/_vehicle.c: Vehicle.step's JSBSim step and state read (the same VehicleState, bit for bit);
+* sitl/_estimator.c: the built-ins' Estimator.update (the same Estimate, bit for bit).
 
 Optional: without a C compiler or Python's headers `make setup` still succeeds and the Python code
-runs (the bridge says which encoder it runs: `JsonServer.describe`; `Vehicle.compiled`).
+runs (the bridge says which encoder it runs: `JsonServer.describe`; `Vehicle.compiled`,
+`Estimator.compiled`).
 Everything else is in pyproject.toml.
 """
 from setuptools import Extension, setup
@@ -17,4 +19,6 @@ _LIBM = ["-fno-builtin-cos", "-fno-builtin-sin", "-fno-builtin-sincos"]
 setup(ext_modules=[Extension("aircraft.links._json32", ["aircraft/links/_json32.c"], optional=True,
                              extra_compile_args=_FLAGS),
                    Extension("aircraft._vehicle", ["aircraft/_vehicle.c"], optional=True,
-                             extra_compile_args=_FLAGS + _LIBM)])
+                             extra_compile_args=_FLAGS + _LIBM),
+                   Extension("sitl._estimator", ["sitl/_estimator.c"], optional=True,
+                             extra_compile_args=_FLAGS)])

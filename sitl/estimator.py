@@ -16,6 +16,10 @@ What this estimator does (and does not):
 
 Usage: ``est = Estimator(home, sensors); e = est.update(vehicle_state)`` once per physics step;
 ``est.last_gps`` is the latest GPS sample (for GPS_RAW_INT), None before the first fix.
+
+Where `make setup` built sitl/_estimator.c, the update with sensors runs there (`compiled`): the
+same operations in the same order and the same sensor calls, the same Estimate bit for bit
+(tests/test_flight_stacks.py compares both).
 """
 from __future__ import annotations
 
@@ -24,15 +28,21 @@ import math
 from aircraft.geo import Home, ned_from_geodetic
 from sitl.core import Estimate
 
+try:                     # Estimator.update in C (setup.py; optional: else the Python below)
+    from sitl import _estimator
+except ImportError:      # pragma: no cover - a machine without a C compiler at `make setup`
+    _estimator = None
+
 G = 9.80665
 
 
 class Estimator:
     """Builds an `Estimate` per physics step from a vehicle state and the sensor models."""
 
-    def __init__(self, home: Home, sensors=None, *, tc_xy: float = 2.5, tc_z: float = 3.0):
+    def __init__(self, home: Home, sensors=None, *, tc_xy: float = 2.5, tc_z: float = 3.0, compiled: bool = True):
         self.home = home
         self.sensors = sensors
+        self._use_c = compiled and _estimator is not None
         self.tc_xy = tc_xy              # time constants (s); a change takes effect at reset()
         self.tc_z = tc_z
         self.reset()
@@ -50,12 +60,29 @@ class Estimator:
         # filter gains per second (3/tc, 3/tc^2, 1/tc^3), horizontal then vertical; per step they are
         # these times dt, recomputed whenever dt changes (it does by rounding at almost every step)
         self._k = self._gains(self.tc_xy) + self._gains(self.tc_z)
-        self.last_gps = None
+        self._last_gps = None
         sens = self.sensors
         # the sensor readings as bare tuples when the sensor model offers them (aircraft.sensors.Sensors)
         self._imu_raw = getattr(sens, "imu_raw", None) or self._imu_sample
         self._baro_alt = getattr(sens, "baro_alt_m", None) or self._baro_sample
         self._gps_due = hasattr(sens, "gps_due_s")     # the sensor model says when the next fix is due
+        self._c = (_estimator.Filter(self._k, self._imu_raw, self._baro_alt, sens, self._gps_due, self.home,
+                                     ned_from_geodetic, Estimate)
+                   if self._use_c and sens is not None else None)
+        if self._c is not None:
+            self.update = self._c.update       # the instance's own: one call per step, no wrapper
+        else:
+            self.__dict__.pop("update", None)
+
+    @property
+    def compiled(self) -> bool:
+        """True if `update` runs in C (sitl/_estimator.c)."""
+        return self._c is not None
+
+    @property
+    def last_gps(self):
+        """The latest GPS sample (for GPS_RAW_INT), None before the first fix."""
+        return self._c.last_gps if self._c is not None else self._last_gps
 
     def _imu_sample(self, state):
         imu = self.sensors.imu(state)
@@ -120,7 +147,7 @@ class Estimator:
             # (gps() returns None until the next fix is due: skip the call when the model says so)
             gps = sens.gps(state) if not self._gps_due or t + 1e-9 >= sens.gps_due_s else None
             if gps is not None:
-                self.last_gps = gps
+                self._last_gps = gps
                 if getattr(gps, "fix_type", 3) >= 3:
                     n, e_, _d = ned_from_geodetic(self.home, gps.lat_deg, gps.lon_deg, gps.alt_m)
                     en = n - (pn + cn)

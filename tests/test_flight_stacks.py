@@ -353,3 +353,57 @@ def test_takeoff_command_hold_then_land(family):
     assert stack.land()[0]
     state, _ = _run_until(stack, veh, est, lambda s: not stack.armed, 60.0)
     assert not stack.armed and state.on_ground
+
+
+class _PlainSensors:
+    """A sensor model without the bare-tuple readings or gps_due_s, whose GPS sometimes has no 3D fix."""
+
+    def __init__(self, seed: int) -> None:
+        self._s = Sensors(seed)
+        self.fixes = 0
+
+    def imu(self, state):
+        return self._s.imu(state)
+
+    def baro(self, state):
+        return self._s.baro(state)
+
+    def gps(self, state):
+        g = self._s.gps(state)
+        if g is not None:
+            self.fixes += 1
+            if self.fixes % 3 == 0:
+                g.fix_type = 2
+        return g
+
+
+def test_the_c_estimator_is_the_python_one_bit_for_bit() -> None:
+    """sitl/_estimator.c against Estimator.update's Python on flown states: GPS fixes, a reset, the sensor
+    model's bare readings or its sample objects (no gps_due_s, 2D fixes); every field's bits."""
+    import random
+
+    from sitl import estimator as estimator_module
+    if estimator_module._estimator is None:
+        pytest.skip("sitl/_estimator.c not built (make setup builds it where a C compiler is)")
+    veh = Vehicle(HOME)
+    rnd = random.Random(2)
+    states = [veh.step((0.0,) * 4 if i < 100 else tuple(0.6 + rnd.uniform(-0.05, 0.08) for _ in range(4)))
+              for i in range(2400)]
+    states.insert(500, states[499])                        # a repeated state: dt 0
+
+    def bits(e) -> list:
+        return [tuple(y.hex() for y in x) if isinstance(x, tuple) else x.hex()
+                for x in (e.time_s, e.pos_ned, e.vel_ned, e.quat, e.euler, e.gyro, e.accel_body)]
+
+    for make in (Sensors, _PlainSensors):
+        c, py = Estimator(HOME, make(5)), Estimator(HOME, make(5), compiled=False)
+        assert c.compiled and not py.compiled
+        for i, s in enumerate(states):
+            if i == 1500:
+                c.reset()
+                py.reset()
+            assert bits(c.update(s)) == bits(py.update(s)), (make.__name__, i)
+            assert repr(c.last_gps) == repr(py.last_gps)
+        assert c.last_gps is not None
+    truth = Estimator(HOME)                                # no sensors: the truth, in Python
+    assert not truth.compiled and truth.update(states[-1]).pos_ned == states[-1].pos_ned

@@ -1,0 +1,364 @@
+/* The built-ins' estimator update in C: sitl/estimator.py Estimator.update with the same operations
+ * in the same order, so every Estimate is the Python one bit for bit.
+ *
+ * Filter(gains, imu_raw, baro_alt, sensors, gps_due, home, ned_from_geodetic, estimate_cls): the
+ * filter gains per second (3/tc, 3/tc^2, 1/tc^3, horizontal then vertical), the sensor model's
+ * callables (the IMU and barometer readings stay Python: their noise draws are numpy's), whether
+ * it says when the next GPS fix is due, and the Estimate class. Filter.update(state) -> Estimate;
+ * Filter.last_gps is the latest GPS sample (None before the first).
+ *
+ * Why the values are the same: doubles with -ffp-contract=off (no fused multiply-add), every
+ * expression in Python's left-to-right order, the sensor readings and GPS fixes from the same
+ * Python calls in the same order (so the same noise draws). tests/test_flight_stacks.py runs both on
+ * flown states and compares every Estimate field's bits.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <structmember.h>
+
+#define G0 9.80665
+
+typedef struct {
+    PyObject_HEAD
+    double k[6], g[6], x[15], gve[2], t, gdt, baro_ref;
+    int init, gps_due;
+    PyObject *imu_raw, *baro_alt, *gps, *sensors, *home, *ned, *estimate_cls, *last_gps;
+} Filter;
+
+static PyObject *s_gps_due_s, *s_fix_type, *s_lat, *s_lon, *s_alt, *s_vel_ned, *s_time, *s_quat, *s_euler,
+    *s_pos_ned, *s_vel;
+
+static void Filter_dealloc(Filter *self)
+{
+    Py_XDECREF(self->imu_raw);
+    Py_XDECREF(self->baro_alt);
+    Py_XDECREF(self->gps);
+    Py_XDECREF(self->sensors);
+    Py_XDECREF(self->home);
+    Py_XDECREF(self->ned);
+    Py_XDECREF(self->estimate_cls);
+    Py_XDECREF(self->last_gps);
+    Py_TYPE(self)->tp_free((PyObject *)self);
+}
+
+static int Filter_init(Filter *self, PyObject *args, PyObject *kwds)
+{
+    PyObject *imu, *baro, *sens, *home, *ned, *cls;
+    int gps_due;
+    if (self->imu_raw != NULL) {
+        PyErr_SetString(PyExc_TypeError, "Filter: already initialised");
+        return -1;
+    }
+    if (!PyArg_ParseTuple(args, "(dddddd)OOOpOOO:Filter", &self->k[0], &self->k[1], &self->k[2], &self->k[3],
+                          &self->k[4], &self->k[5], &imu, &baro, &sens, &gps_due, &home, &ned, &cls))
+        return -1;
+    PyObject *gps = PyObject_GetAttrString(sens, "gps");
+    if (gps == NULL)
+        return -1;
+    self->gps = gps;
+    Py_INCREF(imu);
+    self->imu_raw = imu;
+    Py_INCREF(baro);
+    self->baro_alt = baro;
+    Py_INCREF(sens);
+    self->sensors = sens;
+    Py_INCREF(home);
+    self->home = home;
+    Py_INCREF(ned);
+    self->ned = ned;
+    Py_INCREF(cls);
+    self->estimate_cls = cls;
+    Py_INCREF(Py_None);
+    self->last_gps = Py_None;
+    self->gps_due = gps_due;
+    self->gdt = -1.0;
+    return 0;
+}
+
+/* float(getattr(o, name)) */
+static int attr_double(PyObject *o, PyObject *name, double *out)
+{
+    PyObject *v = PyObject_GetAttr(o, name);
+    if (v == NULL)
+        return -1;
+    *out = PyFloat_AsDouble(v);
+    Py_DECREF(v);
+    return (*out == -1.0 && PyErr_Occurred()) ? -1 : 0;
+}
+
+/* the first n items of a sequence as doubles */
+static int doubles(PyObject *seq, Py_ssize_t n, double *out)
+{
+    PyObject *f = PySequence_Fast(seq, "a sequence of floats was expected");
+    if (f == NULL)
+        return -1;
+    if (PySequence_Fast_GET_SIZE(f) < n) {
+        Py_DECREF(f);
+        PyErr_SetString(PyExc_ValueError, "too few values");
+        return -1;
+    }
+    PyObject **it = PySequence_Fast_ITEMS(f);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        out[i] = PyFloat_AsDouble(it[i]);
+        if (out[i] == -1.0 && PyErr_Occurred()) {
+            Py_DECREF(f);
+            return -1;
+        }
+    }
+    Py_DECREF(f);
+    return 0;
+}
+
+static int attr_doubles(PyObject *o, PyObject *name, Py_ssize_t n, double *out)
+{
+    PyObject *v = PyObject_GetAttr(o, name);
+    if (v == NULL)
+        return -1;
+    int r = doubles(v, n, out);
+    Py_DECREF(v);
+    return r;
+}
+
+/* baro_alt(state) as a double */
+static int call_double(PyObject *f, PyObject *arg, double *out)
+{
+    PyObject *v = PyObject_CallOneArg(f, arg);
+    if (v == NULL)
+        return -1;
+    *out = PyFloat_AsDouble(v);
+    Py_DECREF(v);
+    return (*out == -1.0 && PyErr_Occurred()) ? -1 : 0;
+}
+
+static PyObject *triple(double a, double b, double c)
+{
+    return Py_BuildValue("(ddd)", a, b, c);
+}
+
+static PyObject *Filter_update(Filter *self, PyObject *state)
+{
+    PyObject *q = NULL, *acc = NULL, *gyro = NULL, *tobj = NULL, *imu = NULL, *out = NULL;
+    PyObject *quat = PyObject_GetAttr(state, s_quat);
+    if (quat == NULL)
+        return NULL;
+    q = PySequence_Tuple(quat);               /* tuple(state.quat) */
+    Py_DECREF(quat);
+    if (q == NULL)
+        return NULL;
+    imu = PyObject_CallOneArg(self->imu_raw, state);
+    if (imu == NULL)
+        goto done;
+    if (!PyTuple_Check(imu) || PyTuple_GET_SIZE(imu) != 2) {
+        PyErr_SetString(PyExc_TypeError, "imu_raw must return (accel_body, gyro)");
+        goto done;
+    }
+    acc = PyTuple_GET_ITEM(imu, 0);
+    gyro = PyTuple_GET_ITEM(imu, 1);
+    Py_INCREF(acc);
+    Py_INCREF(gyro);
+    tobj = PyObject_GetAttr(state, s_time);
+    if (tobj == NULL)
+        goto done;
+    double t = PyFloat_AsDouble(tobj);
+    if (t == -1.0 && PyErr_Occurred())
+        goto done;
+    double *x = self->x;
+    if (!self->init) {
+        double p0[3], v0[3], b;
+        if (attr_doubles(state, s_pos_ned, 3, p0) < 0 || attr_doubles(state, s_vel, 3, v0) < 0)
+            goto done;
+        self->init = 1;
+        self->t = t;
+        for (int i = 0; i < 15; i++)
+            x[i] = 0.0;
+        x[0] = p0[0], x[1] = p0[1], x[2] = p0[2], x[3] = v0[0], x[4] = v0[1], x[5] = v0[2];
+        if (call_double(self->baro_alt, state, &b) < 0)
+            goto done;
+        self->baro_ref = b + p0[2];
+    }
+    double dt = t - self->t;
+    self->t = t;
+    double pn = x[0], pe = x[1], pd = x[2], vn = x[3], ve = x[4], vd = x[5], cn = x[6], ce = x[7], cd = x[8],
+           an_c = x[9], ae_c = x[10], ad_c = x[11], en = x[12], ee = x[13], ed = x[14];
+    if (dt > 0.0) {
+        double qq[4], f[3];
+        if (doubles(q, 4, qq) < 0 || doubles(acc, 3, f) < 0)
+            goto done;
+        double w = qq[0], qx = qq[1], y = qq[2], z = qq[3], fx = f[0], fy = f[1], fz = f[2];
+        double an = (1.0 - 2.0 * (y * y + z * z)) * fx + 2.0 * (qx * y - w * z) * fy + 2.0 * (qx * z + w * y) * fz;
+        double ae = 2.0 * (qx * y + w * z) * fx + (1.0 - 2.0 * (qx * qx + z * z)) * fy + 2.0 * (y * z - w * qx) * fz;
+        double ad = 2.0 * (qx * z - w * y) * fx + 2.0 * (y * z + w * qx) * fy + (1.0 - 2.0 * (qx * qx + y * y)) * fz
+            + G0;
+        if (dt != self->gdt) {
+            self->gdt = dt;
+            for (int i = 0; i < 6; i++)
+                self->g[i] = self->k[i] * dt;
+        }
+        double g1 = self->g[0], g2 = self->g[1], g3 = self->g[2], h1 = self->g[3], h2 = self->g[4], h3 = self->g[5];
+        double hdt2 = 0.5 * dt * dt, a;
+        an_c += en * g3;
+        vn += en * g2;
+        cn += en * g1;
+        a = an + an_c;
+        pn += vn * dt + a * hdt2;
+        vn += a * dt;
+        ae_c += ee * g3;
+        ve += ee * g2;
+        ce += ee * g1;
+        a = ae + ae_c;
+        pe += ve * dt + a * hdt2;
+        ve += a * dt;
+        ad_c += ed * h3;
+        vd += ed * h2;
+        cd += ed * h1;
+        a = ad + ad_c;
+        pd += vd * dt + a * hdt2;
+        vd += a * dt;
+        double gve0 = self->gve[0], gve1 = self->gve[1];
+        int ask = !self->gps_due;
+        if (!ask) {
+            double due;
+            if (attr_double(self->sensors, s_gps_due_s, &due) < 0)
+                goto done;
+            ask = t + 1e-9 >= due;
+        }
+        if (ask) {
+            PyObject *gps = PyObject_CallOneArg(self->gps, state);
+            if (gps == NULL)
+                goto done;
+            if (gps != Py_None) {
+                Py_SETREF(self->last_gps, gps);       /* takes the reference */
+                PyObject *fix = PyObject_GetAttr(gps, s_fix_type);
+                if (fix == NULL) {
+                    if (!PyErr_ExceptionMatches(PyExc_AttributeError))
+                        goto done;
+                    PyErr_Clear();
+                    fix = PyLong_FromLong(3);
+                    if (fix == NULL)
+                        goto done;
+                }
+                PyObject *three = PyLong_FromLong(3);
+                int full = three == NULL ? -1 : PyObject_RichCompareBool(fix, three, Py_GE);
+                Py_XDECREF(three);
+                Py_DECREF(fix);
+                if (full < 0)
+                    goto done;
+                if (full) {
+                    PyObject *lat = PyObject_GetAttr(gps, s_lat), *lon = NULL, *alt = NULL, *r = NULL;
+                    if (lat != NULL)
+                        lon = PyObject_GetAttr(gps, s_lon);
+                    if (lon != NULL)
+                        alt = PyObject_GetAttr(gps, s_alt);
+                    if (alt != NULL) {
+                        PyObject *a4[4] = {self->home, lat, lon, alt};
+                        r = PyObject_Vectorcall(self->ned, a4, 4, NULL);
+                    }
+                    Py_XDECREF(lat);
+                    Py_XDECREF(lon);
+                    Py_XDECREF(alt);
+                    double ned[3], gv[2];
+                    int bad = r == NULL || doubles(r, 3, ned) < 0;
+                    Py_XDECREF(r);
+                    if (bad || attr_doubles(gps, s_vel_ned, 2, gv) < 0)
+                        goto done;
+                    en = ned[0] - (pn + cn);
+                    ee = ned[1] - (pe + ce);
+                    gve0 = gv[0] - vn;
+                    gve1 = gv[1] - ve;
+                }
+            } else {
+                Py_DECREF(gps);
+            }
+        }
+        double k = dt * 2.0 * 0.2;
+        vn += gve0 * k;
+        ve += gve1 * k;
+        self->gve[0] = gve0 - gve0 * k;
+        self->gve[1] = gve1 - gve1 * k;
+        double b;
+        if (call_double(self->baro_alt, state, &b) < 0)
+            goto done;
+        ed = (self->baro_ref - b) - (pd + cd);
+        double nx[15] = {pn, pe, pd, vn, ve, vd, cn, ce, cd, an_c, ae_c, ad_c, en, ee, ed};
+        memcpy(x, nx, sizeof nx);
+    }
+    PyObject *euler = PyObject_GetAttr(state, s_euler), *eu = NULL;
+    if (euler == NULL)
+        goto done;
+    eu = PySequence_Tuple(euler);
+    Py_DECREF(euler);
+    if (eu == NULL)
+        goto done;
+    PyObject *pos = triple(pn + cn, pe + ce, pd + cd), *vel = triple(vn, ve, vd);
+    if (pos != NULL && vel != NULL) {
+        PyObject *a7[7] = {tobj, pos, vel, q, eu, gyro, acc};
+        out = PyObject_Vectorcall(self->estimate_cls, a7, 7, NULL);
+    }
+    Py_XDECREF(pos);
+    Py_XDECREF(vel);
+    Py_DECREF(eu);
+done:
+    Py_XDECREF(q);
+    Py_XDECREF(imu);
+    Py_XDECREF(acc);
+    Py_XDECREF(gyro);
+    Py_XDECREF(tobj);
+    return out;
+}
+
+static PyMethodDef Filter_methods[] = {
+    {"update", (PyCFunction)Filter_update, METH_O, "update(state) -> Estimate: Estimator.update's, in C"},
+    {NULL, NULL, 0, NULL},
+};
+
+static PyMemberDef Filter_members[] = {
+    {"last_gps", T_OBJECT, offsetof(Filter, last_gps), READONLY, "the latest GPS sample, None before the first"},
+    {NULL, 0, 0, 0, NULL},
+};
+
+static PyTypeObject FilterType = {
+    PyVarObject_HEAD_INIT(NULL, 0)
+    .tp_name = "sitl._estimator.Filter",
+    .tp_basicsize = sizeof(Filter),
+    .tp_dealloc = (destructor)Filter_dealloc,
+    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_doc = "Filter(gains, imu_raw, baro_alt, sensors, gps_due, home, ned_from_geodetic, estimate_cls): "
+              "Estimator.update in C",
+    .tp_methods = Filter_methods,
+    .tp_members = Filter_members,
+    .tp_init = (initproc)Filter_init,
+    .tp_new = PyType_GenericNew,
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_estimator",
+                                    "The built-ins' estimator update in C (see sitl/estimator.py).", -1, NULL};
+
+PyMODINIT_FUNC PyInit__estimator(void)
+{
+    s_gps_due_s = PyUnicode_InternFromString("gps_due_s");
+    s_fix_type = PyUnicode_InternFromString("fix_type");
+    s_lat = PyUnicode_InternFromString("lat_deg");
+    s_lon = PyUnicode_InternFromString("lon_deg");
+    s_alt = PyUnicode_InternFromString("alt_m");
+    s_vel_ned = PyUnicode_InternFromString("vel_ned");
+    s_time = PyUnicode_InternFromString("time_s");
+    s_quat = PyUnicode_InternFromString("quat");
+    s_euler = PyUnicode_InternFromString("euler");
+    s_pos_ned = PyUnicode_InternFromString("pos_ned");
+    s_vel = s_vel_ned;
+    if (!s_gps_due_s || !s_fix_type || !s_lat || !s_lon || !s_alt || !s_vel_ned || !s_time || !s_quat || !s_euler
+        || !s_pos_ned)
+        return NULL;
+    if (PyType_Ready(&FilterType) < 0)
+        return NULL;
+    PyObject *m = PyModule_Create(&module);
+    if (m == NULL)
+        return NULL;
+    Py_INCREF(&FilterType);
+    if (PyModule_AddObject(m, "Filter", (PyObject *)&FilterType) < 0) {
+        Py_DECREF(&FilterType);
+        Py_DECREF(m);
+        return NULL;
+    }
+    return m;
+}
