@@ -45,7 +45,7 @@ class PhysicsCore:
     """The served vehicle plus what every link shares: restart, gust clock, counters, silence report."""
 
     def __init__(self, home: Home, wind: Wind | None = None, rate_hz: float = 400.0, model: str = "iris_plus",
-                 log=None, rest: str = "hold"):
+                 log=None, rest: str = "hold", compiled: bool | None = None):
         from aircraft.vehicle import Vehicle
 
         if rest not in RESTS:
@@ -57,7 +57,8 @@ class PhysicsCore:
         self.model = model
         self.log = log or (lambda text: print(f"cpsdiff-physics: {text}", file=sys.stderr, flush=True))
         self._Vehicle = Vehicle
-        self.vehicle = Vehicle(home, rate_hz=rate_hz, wind=self._steady(), model=model)
+        self.compiled = compiled         # Vehicle's (None: its C step unless CPSDIFF_PURE_PYTHON=1)
+        self.vehicle = Vehicle(home, rate_hz=rate_hz, wind=self._steady(), model=model, compiled=compiled)
         self.fresh = True                # no step since the vehicle was built or reset
         self.gust_started = False
         self.steps = 0                   # physics steps in total (all runs), held ones included
@@ -91,7 +92,8 @@ class PhysicsCore:
         """Physics back to rest at home, time 0 (rebuilt at `rate_hz` if that differs)."""
         rate = float(rate_hz) if rate_hz else self.vehicle.rate_hz
         if rate != self.vehicle.rate_hz:
-            self.vehicle = self._Vehicle(self.home, rate_hz=rate, wind=self._steady(), model=self.model)
+            self.vehicle = self._Vehicle(self.home, rate_hz=rate, wind=self._steady(), model=self.model,
+                                         compiled=self.compiled)
         elif not self.fresh:
             self.vehicle.set_wind(self._steady())
             self.vehicle.reset()

@@ -17,8 +17,9 @@ once, the gust profile at every step of its window). JSBSim's own ``atmosphere/c
 is not used: it would have to be triggered at the start time from here anyway, and computing
 the profile directly keeps the gust's shape and timing exact and visible in ``state.wind_ned``.
 
-Where `make setup` built aircraft/_vehicle.c, `step` runs there (`compiled`): the same operations
-in the same order, the same VehicleState bit for bit (tests/test_vehicle.py compares both).
+Where `make setup` built aircraft/_vehicle.c, `step` runs there (`compiled`; aircraft/native.py):
+the same operations in the same order, the same VehicleState bit for bit (tests/test_aircraft_model.py
+compares both).
 """
 from __future__ import annotations
 
@@ -31,13 +32,11 @@ from typing import Sequence
 
 import jsbsim
 
-try:                     # Vehicle.step's JSBSim step and state read in C (setup.py; optional: else Python)
-    from aircraft import _vehicle
-except ImportError:      # pragma: no cover - a machine without a C compiler at `make setup`
-    _vehicle = None
-
+from aircraft import native
 from aircraft.geo import Home, earth_radii
 from aircraft.wind import Gust, Wind, from_direction_to_ned
+
+_vehicle = native.load("aircraft._vehicle")     # Vehicle.step in C (setup.py; optional: else Python)
 
 __all__ = ["Vehicle", "VehicleState", "MODELS_DIR"]
 
@@ -204,7 +203,7 @@ class Vehicle:
     """
 
     def __init__(self, home: Home, *, rate_hz: float = 400.0, wind: Wind | None = None,
-                 model: str = "iris_plus", compiled: bool = True) -> None:
+                 model: str = "iris_plus", compiled: bool | None = None) -> None:
         if not rate_hz > 0.0:
             raise ValueError(f"rate_hz must be positive, got {rate_hz!r}")
         model_dir = MODELS_DIR / model
@@ -212,7 +211,7 @@ class Vehicle:
             raise ValueError(f"unknown vehicle model {model!r}: no file {model_dir / (model + '.xml')}")
         self.home = home
         self.model = model
-        self._use_c = compiled and _vehicle is not None
+        self._use_c = native.use(_vehicle, compiled)      # None: unless CPSDIFF_PURE_PYTHON=1
         self.rate_hz = float(rate_hz)
         self.dt = 1.0 / self.rate_hz
         self._model_dir = model_dir

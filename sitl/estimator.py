@@ -17,7 +17,8 @@ What this estimator does (and does not):
 Usage: ``est = Estimator(home, sensors); e = est.update(vehicle_state)`` once per physics step;
 ``est.last_gps`` is the latest GPS sample (for GPS_RAW_INT), None before the first fix.
 
-Where `make setup` built sitl/_estimator.c, the update with sensors runs there (`compiled`): the
+Where `make setup` built sitl/_estimator.c, the update with sensors runs there (`compiled`;
+aircraft/native.py): the
 same operations in the same order and the same sensor calls, the same Estimate bit for bit
 (tests/test_flight_stacks.py compares both).
 """
@@ -25,13 +26,11 @@ from __future__ import annotations
 
 import math
 
+from aircraft import native
 from aircraft.geo import Home, ned_from_geodetic
 from sitl.core import Estimate
 
-try:                     # Estimator.update in C (setup.py; optional: else the Python below)
-    from sitl import _estimator
-except ImportError:      # pragma: no cover - a machine without a C compiler at `make setup`
-    _estimator = None
+_estimator = native.load("sitl._estimator")     # Estimator.update in C (setup.py; optional: else Python)
 
 G = 9.80665
 
@@ -39,10 +38,11 @@ G = 9.80665
 class Estimator:
     """Builds an `Estimate` per physics step from a vehicle state and the sensor models."""
 
-    def __init__(self, home: Home, sensors=None, *, tc_xy: float = 2.5, tc_z: float = 3.0, compiled: bool = True):
+    def __init__(self, home: Home, sensors=None, *, tc_xy: float = 2.5, tc_z: float = 3.0,
+                 compiled: bool | None = None):
         self.home = home
         self.sensors = sensors
-        self._use_c = compiled and _estimator is not None
+        self._use_c = native.use(_estimator, compiled)    # None: unless CPSDIFF_PURE_PYTHON=1
         self.tc_xy = tc_xy              # time constants (s); a change takes effect at reset()
         self.tc_z = tc_z
         self.reset()

@@ -298,7 +298,8 @@ def test_the_c_step_is_the_python_step_bit_for_bit(rate_hz: float) -> None:
         pytest.skip("aircraft/_vehicle.c not built (make setup builds it where a C compiler is)")
     wind = Wind(30.0, 4.0, Gust(120.0, 3.0, 1.0, 0.5))
     home = Home(40.4222, -86.9322, 180.0)
-    c, py = Vehicle(home, rate_hz=rate_hz, wind=wind), Vehicle(home, rate_hz=rate_hz, wind=wind, compiled=False)
+    c = Vehicle(home, rate_hz=rate_hz, wind=wind, compiled=True)
+    py = Vehicle(home, rate_hz=rate_hz, wind=wind, compiled=False)
     assert c.compiled and not py.compiled
     rnd = random.Random(7)
     for i in range(2400):
@@ -319,3 +320,25 @@ def test_the_c_step_is_the_python_step_bit_for_bit(rate_hz: float) -> None:
     # anything but four floats goes through the Python step: the same state again
     m = [0.6, 0.6, 0.6, 1]
     assert _bits(c.step(m)) == _bits(py.step(m))
+
+
+def test_pure_python_switch_reaches_every_compiled_part(monkeypatch) -> None:
+    """CPSDIFF_PURE_PYTHON=1 makes the vehicle, the estimator, the bridge's encoder and servo reader run
+    their Python code (aircraft/native.py); unset, each uses its C module where it was built."""
+    from aircraft import native, vehicle as vehicle_module
+    from aircraft.links import ardupilot_json as J
+    from aircraft.sensors import Sensors
+    from sitl import estimator as estimator_module
+    from sitl.estimator import Estimator
+
+    def parts() -> list[bool]:
+        return [Vehicle(BENCH_HOME).compiled, Estimator(BENCH_HOME, Sensors(1)).compiled,
+                J.ReplyEncoder("float32").compiled, J.servo_reader() is not J.servo_motors]
+
+    built = [vehicle_module._vehicle is not None, estimator_module._estimator is not None,
+             J._json32 is not None, J._json32 is not None]
+    monkeypatch.delenv(native.ENV, raising=False)
+    assert native.enabled() and parts() == built
+    monkeypatch.setenv(native.ENV, "1")
+    assert not native.enabled() and parts() == [False] * 4
+    assert Vehicle(BENCH_HOME, compiled=True).compiled == built[0]      # asked for explicitly: the C, where built

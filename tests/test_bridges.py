@@ -520,7 +520,8 @@ def test_the_c_float32_reply_is_the_python_one_byte_for_byte():
     listed = VehicleState(**{f: getattr(s0, f) for f in VehicleState.__slots__ if f != "gyro"}, gyro=list(s0.gyro))
     cases += [(listed, 12.6, 3.0), (s0, 12, 3.0)]             # not tuples of floats: the Python encoder's
     for no_time_sync in (False, True):
-        c, py = J.ReplyEncoder("float32", no_time_sync), J.ReplyEncoder("float32", no_time_sync, compiled=False)
+        c = J.ReplyEncoder("float32", no_time_sync, compiled=True)
+        py = J.ReplyEncoder("float32", no_time_sync, compiled=False)
         assert c.compiled and not py.compiled
         for st, volts, amps in cases:
             assert c.encode(st, volts, amps) == py.encode(st, volts, amps), (st, volts, amps)
@@ -536,7 +537,7 @@ def test_the_c_servo_packet_reader_is_the_python_one():
 
     if J._json32 is None:
         pytest.skip("the C module was not built (no C compiler at make setup); .ci/run requires it")
-    c, py = J.servo_reader(), J.servo_reader(compiled=False)
+    c, py = J.servo_reader(compiled=True), J.servo_reader(compiled=False)
     assert c is not py and py is J.servo_motors
     rnd = random.Random(9)
     packets = [b"", b"\x1aH", bytes(40), bytes(72), J.encode_servo(800, 3, [1500] * 4)[:-1] + b"\x00\x00"]

@@ -396,7 +396,7 @@ def test_the_c_estimator_is_the_python_one_bit_for_bit() -> None:
                 for x in (e.time_s, e.pos_ned, e.vel_ned, e.quat, e.euler, e.gyro, e.accel_body)]
 
     for make in (Sensors, _PlainSensors):
-        c, py = Estimator(HOME, make(5)), Estimator(HOME, make(5), compiled=False)
+        c, py = Estimator(HOME, make(5), compiled=True), Estimator(HOME, make(5), compiled=False)
         assert c.compiled and not py.compiled
         for i, s in enumerate(states):
             if i == 1500:

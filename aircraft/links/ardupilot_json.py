@@ -39,12 +39,10 @@ import socket
 import struct
 from typing import Callable, Sequence
 
+from aircraft import native
 from aircraft.links import ARDUPILOT_CHANNEL_OF_MOTOR, PWM_MAX, PWM_MIN, motors_from_pwm
 
-try:                     # the C build of the float32 reply (setup.py; optional: without it, the Python one)
-    from aircraft.links import _json32
-except ImportError:      # pragma: no cover - a machine without a C compiler at `make setup`
-    _json32 = None
+_json32 = native.load("aircraft.links._json32")   # the reply and servo packets in C (setup.py; else Python)
 
 __all__ = ["SERVO16", "SERVO32", "MAGIC16", "MAGIC32", "BASE_PORT", "NUMBERS", "port_for", "encode_servo",
            "decode_servo", "servo_motors", "servo_reader", "encode_state", "float32_safe", "ReplyEncoder",
@@ -94,9 +92,10 @@ def servo_motors(data: bytes) -> tuple[int, int, tuple[float, float, float, floa
     return pkt[0], pkt[1], motors_from_pwm(pkt[2])
 
 
-def servo_reader(compiled: bool = True) -> Callable[[bytes], tuple | None]:
-    """servo_motors, in C where aircraft/links/_json32.c was built (the same numbers, one pass)."""
-    if compiled and _json32 is not None:
+def servo_reader(compiled: bool | None = None) -> Callable[[bytes], tuple | None]:
+    """servo_motors, in C where aircraft/links/_json32.c was built (the same numbers, one pass; None:
+    unless CPSDIFF_PURE_PYTHON=1)."""
+    if native.use(_json32, compiled):
         return functools.partial(_json32.servo, ARDUPILOT_CHANNEL_OF_MOTOR, PWM_MIN, float(PWM_MAX - PWM_MIN))
     return servo_motors
 
@@ -199,7 +198,7 @@ class ReplyEncoder:
     does not (any value the Python code would write ``exact``) are left to the Python code.
     """
 
-    def __init__(self, numbers: str = "exact", no_time_sync: bool = False, compiled: bool = True) -> None:
+    def __init__(self, numbers: str = "exact", no_time_sync: bool = False, compiled: bool | None = None) -> None:
         if numbers not in NUMBERS:
             raise ValueError(f"numbers={numbers!r}: expected one of {', '.join(NUMBERS)}")
         self.numbers = numbers
@@ -209,7 +208,7 @@ class ReplyEncoder:
         self._mid_key: bytes | None = None
         self._mid = ""
         self.encode = self._float32 if numbers == "float32" else self._exact
-        self._c = _json32.reply if (compiled and _json32 is not None) else None
+        self._c = _json32.reply if native.use(_json32, compiled) else None
         self._suffix_b = self._suffix.encode()
 
     @property
@@ -272,16 +271,17 @@ def parse_reply(data: bytes) -> dict | None:
 class JsonServer:
     """Serves a PhysicsCore to one ArduPilot SITL over UDP (lockstep on frame_count)."""
 
-    def __init__(self, opts, core=None):
+    def __init__(self, opts, core=None, compiled: bool | None = None):
+        """`compiled`: the C modules where built (None: unless CPSDIFF_PURE_PYTHON=1), False the Python code."""
         from aircraft.physics import PhysicsCore
 
         self.opts = opts
         self.follow_rate = opts.rate_hz is None
         self.core = core or PhysicsCore(opts.home, opts.wind, rate_hz=opts.rate_hz or 400.0,
-                                        rest=getattr(opts, "rest", "hold"))
+                                        rest=getattr(opts, "rest", "hold"), compiled=compiled)
         self.no_time_sync = opts.no_time_sync
-        self.encoder = ReplyEncoder(getattr(opts, "json_numbers", "exact"), opts.no_time_sync)
-        self._servo = servo_reader()
+        self.encoder = ReplyEncoder(getattr(opts, "json_numbers", "exact"), opts.no_time_sync, compiled=compiled)
+        self._servo = servo_reader(compiled)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self.sock.bind((opts.host, opts.port if opts.port is not None else port_for(opts.instance)))

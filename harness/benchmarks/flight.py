@@ -4,7 +4,9 @@
   Fig. 3 horizontal mission with nobody pacing it, measured from mission start to disarm (start-up
   excluded), through the real process and real MAVLink; `sitl.<name>.realtime_factor_cpu` the same
   flight's simulated seconds per CPU second of the SITL process (every thread, from /proc), which
-  a shared machine's load disturbs much less than the wall figure;
+  a shared machine's load disturbs much less than the wall figure; `..._python` the same flights
+  with the C modules off (CPSDIFF_PURE_PYTHON=1, aircraft/native.py: the Python code they replace,
+  the same results), flown alternately with the default, best of ROUNDS each;
 * `pair.horizontal_wall_s`: wall time of one paired evaluation of the same mission (both processes
   started, flown, stopped), and its ratio to the paper's 2-3 minutes per iteration (150 s);
 * `pair.smoke_wall_s` / `pair.smoke_wall_s_fresh`: the smoke pair (32-41 s simulated) through a warm
@@ -31,41 +33,65 @@ def _scenario():
     return load_scenario(os.path.join(root, "scenarios", "fig3.yaml"))
 
 
-def sitl() -> Iterator:
-    """Real-time factor of each built-in on the horizontal mission."""
+def _fly_builtin(name: str, sc, pool, pure_python: bool) -> tuple[float, float, float]:
+    """(simulated s, wall s, SITL CPU s) of one built-in flying Fig. 3 horizontal, mission start to disarm."""
+    from aircraft import native
     from harness.benchmarks.links import process_cpu_s as cpu_s
-    from harness.benchmarks.registry import Figure
     from harness.station.gcs import GroundStation
-    from harness.flying.launch import InstancePool, launch, parse_spec
+    from harness.flying.launch import launch, parse_spec
     from harness.station.link import Link
 
-    sc = _scenario()
     mission = sc.mission("horizontal")
+    with tempfile.TemporaryDirectory() as tmp:
+        link = Link()
+        saved = os.environ.get(native.ENV)
+        os.environ[native.ENV] = "1" if pure_python else "0"       # the SITL process reads it at start
+        try:
+            proc = launch(parse_spec(f"builtin:{name}"), pool.take(), link.address[1], 0, sc.home, None, tmp)
+        finally:
+            if saved is None:
+                os.environ.pop(native.ENV, None)
+            else:
+                os.environ[native.ENV] = saved
+        try:
+            gcs = GroundStation(link, sc.energy)
+            gcs.connect()
+            gcs.request_streams()
+            gcs.wait_ready()
+            gcs.upload(mission.items, sc.home)
+            pid = proc.procs[0].pid
+            t0, c0 = time.perf_counter(), cpu_s(pid)
+            gcs.start_mission()
+            sim0 = gcs.view.sim_s
+            gcs.watch()
+            wall = time.perf_counter() - t0
+            cpu = cpu_s(pid) - c0
+            sim = gcs.view.sim_s - sim0
+        finally:
+            proc.stop()
+            link.close()
+    return sim, wall, cpu
+
+
+def sitl() -> Iterator:
+    """Real-time factor of each built-in on the horizontal mission, with the C modules and without."""
+    from harness.benchmarks.registry import Figure
+    from harness.flying.launch import InstancePool
+
+    sc = _scenario()
     pool = InstancePool(start=450, count=40)
     for name in ("arducopter", "px4"):
-        with tempfile.TemporaryDirectory() as tmp:
-            link = Link()
-            proc = launch(parse_spec(f"builtin:{name}"), pool.take(), link.address[1], 0, sc.home, None, tmp)
-            try:
-                gcs = GroundStation(link, sc.energy)
-                gcs.connect()
-                gcs.request_streams()
-                gcs.wait_ready()
-                gcs.upload(mission.items, sc.home)
-                pid = proc.procs[0].pid
-                t0, c0 = time.perf_counter(), cpu_s(pid)
-                gcs.start_mission()
-                sim0 = gcs.view.sim_s
-                gcs.watch()
-                wall = time.perf_counter() - t0
-                cpu = cpu_s(pid) - c0
-                sim = gcs.view.sim_s - sim0
-            finally:
-                proc.stop()
-                link.close()
-        yield Figure(f"sitl.{name}.realtime_factor", sim / wall, "x")
-        yield Figure(f"sitl.{name}.realtime_factor_cpu", sim / cpu, "x")
-        yield Figure(f"sitl.{name}.flight_sim_s", sim, "s")
+        best: dict[bool, tuple[float, float, float]] = {}
+        for _ in range(ROUNDS - 1):
+            for pure in (False, True):
+                sim, wall, cpu = _fly_builtin(name, sc, pool, pure)
+                b = best.get(pure)
+                best[pure] = (sim, min(wall, b[1]) if b else wall, min(cpu, b[2]) if b else cpu)
+        for pure, suffix in ((False, ""), (True, "_python")):
+            sim, wall, cpu = best[pure]
+            yield Figure(f"sitl.{name}.realtime_factor{suffix}", sim / wall, "x")
+            yield Figure(f"sitl.{name}.realtime_factor_cpu{suffix}", sim / cpu, "x")
+        yield Figure(f"sitl.{name}.flight_sim_s", best[False][0], "s")
 
 
 def pair() -> Iterator:

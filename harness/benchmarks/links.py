@@ -16,8 +16,8 @@ the old way, measured in the same run (the machine is shared: compare within a r
   physics` runs, in a thread here) stepping JSBSim every frame (``--rest step``: what a frame in
   flight costs) with its new encoder (ArduCopter: float32 numbers; PX4: frames packed by
   aircraft.links.mavlink_frames) and its old one (the 17-digit text; pymavlink's packing,
-  aircraft.links.reference); ArduCopter's ``bridge_rtf_python``: the float32 encoder in Python where
-  its C build (aircraft/links/_json32.c) is used; ``bridge_rtf_at_rest``: the new encoder with the vehicle held at rest
+  aircraft.links.reference); ArduCopter's ``bridge_rtf_python``: the same bridge all in Python where
+  the C modules (aircraft/native.py: the reply and servo packets, the vehicle's step) are used; ``bridge_rtf_at_rest``: the new encoder with the vehicle held at rest
   (``--rest hold``, the default: what a boot costs); ``bridge_share*`` = bridge / ceiling in %;
   ``bridge_cpu_us*``: the bridge thread's CPU per physics step;
 * ``start_to_armed_s``, ``disarm_to_exit_s``: the fixed cost of one run of the smoke mission in wall
@@ -142,7 +142,7 @@ def _arducopter_idle(binary: str, log_dir: str, responder: str = "float32", nati
     `responder`: "trivial" answers every servo packet with a precomputed resting state whose
     timestamp advances 1/frame_rate per new frame; "float32" / "exact" is the bridge (the JsonServer
     `cpsdiff physics` runs, in a thread of this process) with that ReplyEncoder, stepping JSBSim;
-    "float32-python" the float32 encoder in Python where the C one (aircraft/links/_json32.c) was built.
+    "float32-python" the same bridge all in Python where the C modules (aircraft/native.py) were built.
     `native_logs`: ArduCopter logs DataFlash (its default) or not (LOG_BACKEND_TYPE 0, as campaigns fly).
     `rest`: the bridge's --rest; "step" (JSBSim every frame, what a frame in flight costs) unless the
     figure is the boot's ("hold": disarmed on the ground the vehicle is held at rest).
@@ -192,11 +192,9 @@ def _arducopter_idle(binary: str, log_dir: str, responder: str = "float32", nati
         close = sock.close
     else:
         numbers = "float32" if responder == "float32-python" else responder
+        # "float32-python": the Python code even where the C modules were built (aircraft/native.py)
         server = JsonServer(BridgeOptions(instance=inst, home=home, rate_hz=AC_RATE_HZ, json_numbers=numbers,
-                                          rest=rest))
-        if responder == "float32-python":          # the Python encoder even where the C one was built
-            from aircraft.links.ardupilot_json import ReplyEncoder
-            server.encoder = ReplyEncoder("float32", compiled=False)
+                                          rest=rest), compiled=False if responder == "float32-python" else None)
         stopper = Stopper()
 
         def serve(stop: threading.Event) -> None:
