@@ -2,7 +2,8 @@
 
 * aircraft/links/_json32.c: the ardupilot-json float32 reply (the same bytes as Python's encoder);
 * aircraft/_vehicle.c: Vehicle.step's JSBSim step and state read (the same VehicleState, bit for bit);
-* sitl/_estimator.c: the built-ins' Estimator.update (the same Estimate, bit for bit).
+* sitl/_estimator.c: the built-ins' Estimator.update (the same Estimate, bit for bit);
+* sitl/_px4rate.c: the PX4-like stack's rate controller and allocation (the same motor commands).
 
 Optional: without a C compiler or Python's headers `make setup` still succeeds and the Python code
 runs (the bridge says which encoder it runs: `JsonServer.describe`; `Vehicle.compiled`,
@@ -21,4 +22,6 @@ setup(ext_modules=[Extension("aircraft.links._json32", ["aircraft/links/_json32.
                    Extension("aircraft._vehicle", ["aircraft/_vehicle.c"], optional=True,
                              extra_compile_args=_FLAGS + _LIBM),
                    Extension("sitl._estimator", ["sitl/_estimator.c"], optional=True,
+                             extra_compile_args=_FLAGS),
+                   Extension("sitl._px4rate", ["sitl/_px4rate.c"], optional=True,
                              extra_compile_args=_FLAGS)])

@@ -35,6 +35,7 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
+from aircraft import native
 from sitl.control.mathutil import GRAVITY, constrain, lp_alpha, q_from_two_vectors, q_mul, wrap_pi
 from sitl.control.mixer import Px4Allocator
 from sitl.control.velsmooth import VelocitySmoothing, time_synchronize
@@ -101,6 +102,7 @@ LANDED_S = 0.3
 TK_DISARMED, TK_SPOOLUP, TK_READY, TK_RAMPUP, TK_FLIGHT = range(5)
 
 _ZERO4 = (0.0, 0.0, 0.0, 0.0)
+_px4rate = native.load("sitl._px4rate")       # _rate_and_allocate in C (setup.py; optional: else Python)
 _sqrt = math.sqrt
 _atan2 = math.atan2
 _cos = math.cos
@@ -128,13 +130,16 @@ class Px4Stack:
 
     family = "px4"
 
-    def __init__(self, params: dict[str, float] | None = None, *, rate_hz: float = 400.0):
+    def __init__(self, params: dict[str, float] | None = None, *, rate_hz: float = 400.0,
+                 compiled: bool | None = None):
         self.params: dict[str, float] = dict(DEFAULTS)
         if params:
             self.params.update(params)
         self.events = StackEvents()
         self.nav_ticks = 0              # runs of the position loop (see update)
         self.rate_hz = rate_hz
+        # the 400 Hz rate loop and allocation in C where built (None: unless CPSDIFF_PURE_PYTHON=1)
+        self._c_rate = _px4rate.rate_and_allocate if native.use(_px4rate, compiled) else None
         self._pos_div = max(1, int(round(rate_hz / POS_HZ)))
         self._att_div = max(1, int(round(rate_hz / ATT_HZ)))
         self._alloc = Px4Allocator((0.1, -0.1, 0.1, -0.1), (0.1, -0.1, -0.1, 0.1), (0.05, 0.05, -0.05, -0.05))
@@ -1175,6 +1180,14 @@ class Px4Stack:
         if self._thrust <= 0.0 and (self._landed or self._tk in (TK_SPOOLUP, TK_READY)):
             self._rate_int = (0.0, 0.0, 0.0)
             return _ZERO4
+        c = self._c_rate
+        if c is not None:                    # the same in C (sitl/_px4rate.c)
+            alloc = self._alloc
+            self._rate_int, out = c(self._rate_sp, self._gyro_f, self._ang_acc, self._rk, self._rp, self._rd,
+                                    self._rff, self._rate_int, self._ri, self._rlim,
+                                    not (self._landed or not self._airborne), dt, self._thrust,
+                                    alloc.mr, alloc.mp, alloc.my, alloc.mt, alloc.sat_pos, alloc.sat_neg, self._out)
+            return out
         # (the 400 Hz path: the three axes written out)
         s0, s1, s2 = self._rate_sp
         f0, f1, f2 = self._gyro_f

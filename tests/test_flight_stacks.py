@@ -407,3 +407,50 @@ def test_the_c_estimator_is_the_python_one_bit_for_bit() -> None:
         assert c.last_gps is not None
     truth = Estimator(HOME)                                # no sensors: the truth, in Python
     assert not truth.compiled and truth.update(states[-1]).pos_ned == states[-1].pos_ned
+
+
+def test_the_c_px4_rate_loop_is_the_python_one_bit_for_bit() -> None:
+    """sitl/_px4rate.c against Px4Stack._rate_and_allocate's Python: a whole closed-loop flight (take-off,
+    legs, landing) with every motor command compared, then random rate setpoints and thrusts that
+    saturate the allocation, with the integrators and saturation flags compared after each step."""
+    import random
+
+    from sitl import px4 as px4_module
+    if px4_module._px4rate is None:
+        pytest.skip("sitl/_px4rate.c not built (make setup builds it where a C compiler is)")
+    spec = [(TAKEOFF, None, None, 10.0, 0.0), (WAYPOINT, 40.0, 0.0, 10.0, 0.0), (WAYPOINT, 40.0, 30.0, 15.0, 0.0),
+            (LAND, None, None, 0.0, 0.0)]
+    loops = []
+    for compiled in (True, False):
+        stack = Px4Stack(compiled=compiled)
+        assert (stack._c_rate is not None) == compiled
+        veh, est = Vehicle(HOME, compiled=False), Estimator(HOME, Sensors(3), compiled=False)
+        stack.update(est.update(veh.state), veh.dt)
+        stack.set_mission(mission("px4", spec))
+        assert stack.arm()[0] and stack.start_mission(0)[0]
+        motors, out, up = (0.0,) * 4, [], 0.0
+        for _ in range(16000):
+            state = veh.step(motors)
+            motors = stack.update(est.update(state), veh.dt)
+            out.append(tuple(m.hex() for m in motors))
+            up = max(up, -state.pos_ned[2])
+        loops.append((out, stack))
+        assert up > 9.0                                    # it flew the mission's legs
+    assert loops[0][0] == loops[1][0]
+    c, py = loops[0][1], loops[1][1]
+    rnd = random.Random(4)
+    c._landed = py._landed = False
+    c._airborne = py._airborne = True
+    saturated = 0
+    for i in range(3000):
+        sp = tuple(rnd.uniform(-8.0, 8.0) for _ in range(3))
+        gyro = tuple(rnd.uniform(-6.0, 6.0) for _ in range(3))
+        thrust = rnd.choice((rnd.uniform(0.0, 1.0), rnd.uniform(0.9, 1.0), rnd.uniform(0.0, 0.05)))
+        for s in (c, py):
+            s._rate_sp, s._gyro_f, s._thrust = sp, gyro, thrust
+        a, b = c._rate_and_allocate(0.0025), py._rate_and_allocate(0.0025)
+        assert [x.hex() for x in a] == [x.hex() for x in b], i
+        assert [x.hex() for x in c._rate_int] == [x.hex() for x in py._rate_int], i
+        assert c._alloc.sat_pos == py._alloc.sat_pos and c._alloc.sat_neg == py._alloc.sat_neg, i
+        saturated += any(c._alloc.sat_pos) or any(c._alloc.sat_neg)
+    assert saturated > 100

@@ -1,0 +1,276 @@
+/* The PX4-like stack's 400 Hz rate controller and control allocation in C: sitl/px4.py
+ * Px4Stack._rate_and_allocate (past its spool-up test) and sitl/control/mixer.py Px4Allocator.allocate
+ * with the same operations in the same order, so the motor commands, integrators and saturation
+ * flags are the Python ones bit for bit.
+ *
+ * rate_and_allocate(rate_sp, gyro_f, ang_acc, rk, rp, rd, rff, rate_int, ri, rlim, integrate, dt,
+ *                   thrust, mr, mp, my, mt, sat_pos, sat_neg, out) -> (rate_int, motors)
+ * 3-tuples of floats for the controller, 4-tuples for the allocation matrix columns; sat_pos, sat_neg
+ * (3 bools) and out (4 floats) are the allocator's lists, written in place as allocate writes them.
+ * rate_int is returned as given when `integrate` is false (the Python keeps the same tuple).
+ *
+ * Why the values are the same: doubles with -ffp-contract=off, Python's left-to-right evaluation
+ * written out, comparisons as Python's (false with NaN), the same branch structure.
+ * tests/test_flight_stacks.py runs both on flown and on saturating inputs and compares the bits.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+
+static int vec(PyObject *t, Py_ssize_t n, double *out, const char *what)
+{
+    if (!PyTuple_Check(t) || PyTuple_GET_SIZE(t) != n) {
+        PyErr_Format(PyExc_TypeError, "rate_and_allocate: %s must be a tuple of %zd floats", what, n);
+        return -1;
+    }
+    for (Py_ssize_t i = 0; i < n; i++) {
+        out[i] = PyFloat_AsDouble(PyTuple_GET_ITEM(t, i));
+        if (out[i] == -1.0 && PyErr_Occurred())
+            return -1;
+    }
+    return 0;
+}
+
+/* Px4Allocator._gain */
+static double gain(const double *v, const double *sp, double lo, double hi)
+{
+    double kmin = 0.0, kmax = 0.0;
+    for (int i = 0; i < 4; i++) {
+        double d = v[i];
+        if (-1e-7 < d && d < 1e-7)
+            continue;
+        double s = sp[i], k;
+        if (s < lo) {
+            k = (lo - s) / d;
+            if (k < kmin)
+                kmin = k;
+            if (k > kmax)
+                kmax = k;
+        }
+        if (s > hi) {
+            k = (hi - s) / d;
+            if (k < kmin)
+                kmin = k;
+            if (k > kmax)
+                kmax = k;
+        }
+    }
+    return kmin + kmax;
+}
+
+/* Px4Allocator._desat */
+static void desat(double *sp, const double *v, double lo, double hi, int reduce_only)
+{
+    double g = gain(v, sp, lo, hi);
+    if (reduce_only && g > 0.0)
+        return;
+    for (int i = 0; i < 4; i++)
+        sp[i] += g * v[i];
+    g = 0.5 * gain(v, sp, lo, hi);
+    if (reduce_only && g > 0.0)
+        return;
+    for (int i = 0; i < 4; i++)
+        sp[i] += g * v[i];
+}
+
+static int in01(double x)
+{
+    return 0.0 <= x && x <= 1.0;
+}
+
+static double clip1(double t)
+{
+    return t < -1.0 ? -1.0 : (t > 1.0 ? 1.0 : t);
+}
+
+/* Px4Allocator.allocate: out (4 doubles) and the saturation flags (3 + 3 ints) */
+static void allocate(double roll, double pitch, double yaw, double thrust, const double *mr, const double *mp,
+                     const double *my, const double *mt, double *out, int *sat_pos, int *sat_neg)
+{
+    double s[4];
+    for (int i = 0; i < 4; i++)
+        s[i] = mr[i] * roll + mp[i] * pitch + mt[i] * thrust;
+    if (in01(s[0]) && in01(s[1]) && in01(s[2]) && in01(s[3])) {
+        double y[4];
+        for (int i = 0; i < 4; i++)
+            y[i] = s[i] + my[i] * yaw;
+        if (in01(y[0]) && in01(y[1]) && in01(y[2]) && in01(y[3])) {
+            for (int i = 0; i < 4; i++)
+                out[i] = y[i];
+            for (int a = 0; a < 3; a++)
+                sat_pos[a] = sat_neg[a] = 0;
+            return;
+        }
+    }
+    double sp[4] = {s[0], s[1], s[2], s[3]};
+    desat(sp, mt, 0.0, 1.0, 1);
+    desat(sp, mr, 0.0, 1.0, 0);
+    desat(sp, mp, 0.0, 1.0, 0);
+    for (int i = 0; i < 4; i++)
+        sp[i] += my[i] * yaw;
+    desat(sp, my, 0.0, 1.15, 0);
+    desat(sp, mt, 0.0, 1.0, 1);
+    for (int a = 0; a < 3; a++)
+        sat_pos[a] = sat_neg[a] = 0;
+    const double *cols[3] = {mr, mp, my};
+    for (int i = 0; i < 4; i++) {
+        double v = sp[i];
+        if (v > 1.0)
+            v = 1.0;
+        else if (v < 0.0)
+            v = 0.0;
+        else {
+            out[i] = v;
+            continue;
+        }
+        out[i] = v;
+        int hi = sp[i] >= 1.0;
+        for (int a = 0; a < 3; a++) {
+            double c = cols[a][i];
+            if (c > 1e-6) {
+                if (hi)
+                    sat_pos[a] = 1;
+                else
+                    sat_neg[a] = 1;
+            } else if (c < -1e-6) {
+                if (hi)
+                    sat_neg[a] = 1;
+                else
+                    sat_pos[a] = 1;
+            }
+        }
+    }
+}
+
+/* one axis of the integrator update in _rate_and_allocate */
+static double integrate_axis(double i_, double e, double ri, double lim, int sat_p, int sat_n, double dt)
+{
+    if (sat_p && e > 0.0)
+        e = 0.0;
+    if (sat_n && e < 0.0)
+        e = 0.0;
+    double f = e / 6.981317;
+    f = 1.0 - f * f;
+    if (f < 0.0)
+        f = 0.0;
+    double v = i_ + f * ri * e * dt;
+    return v > lim ? lim : (v < -lim ? -lim : v);
+}
+
+static int read_flags(PyObject *l, int *out, const char *what)
+{
+    if (!PyList_Check(l) || PyList_GET_SIZE(l) != 3) {
+        PyErr_Format(PyExc_TypeError, "rate_and_allocate: %s must be a list of 3 bools", what);
+        return -1;
+    }
+    for (int a = 0; a < 3; a++) {
+        int b = PyObject_IsTrue(PyList_GET_ITEM(l, a));
+        if (b < 0)
+            return -1;
+        out[a] = b;
+    }
+    return 0;
+}
+
+static int write_flags(PyObject *l, const int *f)
+{
+    for (int a = 0; a < 3; a++) {
+        PyObject *b = f[a] ? Py_True : Py_False;
+        Py_INCREF(b);
+        if (PyList_SetItem(l, a, b) < 0)
+            return -1;
+    }
+    return 0;
+}
+
+static PyObject *rate_and_allocate(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 20) {
+        PyErr_SetString(PyExc_TypeError, "rate_and_allocate takes 20 arguments");
+        return NULL;
+    }
+    double sp[3], gf[3], aa[3], rk[3], rp[3], rd[3], rff[3], ri_[3], ri[3], lim[3], mr[4], mp[4], my[4], mt[4];
+    if (vec(args[0], 3, sp, "rate_sp") || vec(args[1], 3, gf, "gyro_f") || vec(args[2], 3, aa, "ang_acc")
+        || vec(args[3], 3, rk, "rk") || vec(args[4], 3, rp, "rp") || vec(args[5], 3, rd, "rd")
+        || vec(args[6], 3, rff, "rff") || vec(args[7], 3, ri_, "rate_int") || vec(args[8], 3, ri, "ri")
+        || vec(args[9], 3, lim, "rlim") || vec(args[13], 4, mr, "mr") || vec(args[14], 4, mp, "mp")
+        || vec(args[15], 4, my, "my") || vec(args[16], 4, mt, "mt"))
+        return NULL;
+    int integrate = PyObject_IsTrue(args[10]);
+    if (integrate < 0)
+        return NULL;
+    double dt = PyFloat_AsDouble(args[11]), thrust = PyFloat_AsDouble(args[12]);
+    if (PyErr_Occurred())
+        return NULL;
+    PyObject *sat_pos_l = args[17], *sat_neg_l = args[18], *out_l = args[19];
+    int sat_p[3], sat_n[3];
+    if (read_flags(sat_pos_l, sat_p, "sat_pos") || read_flags(sat_neg_l, sat_n, "sat_neg"))
+        return NULL;
+    if (!PyList_Check(out_l) || PyList_GET_SIZE(out_l) != 4) {
+        PyErr_SetString(PyExc_TypeError, "rate_and_allocate: out must be a list of 4 floats");
+        return NULL;
+    }
+    double e[3], t[3];
+    for (int a = 0; a < 3; a++)
+        e[a] = sp[a] - gf[a];
+    for (int a = 0; a < 3; a++)
+        t[a] = rk[a] * (rp[a] * e[a] + ri_[a] - rd[a] * aa[a]) + rff[a] * sp[a];
+    PyObject *rate_int;
+    if (integrate) {
+        double in[3] = {ri_[0], ri_[1], ri_[2]};
+        for (int a = 0; a < 3; a++) {
+            if (ri[a] != 0.0)
+                in[a] = integrate_axis(in[a], e[a], ri[a], lim[a], sat_p[a], sat_n[a], dt);
+        }
+        rate_int = Py_BuildValue("(ddd)", in[0], in[1], in[2]);
+        if (rate_int == NULL)
+            return NULL;
+    } else {
+        rate_int = args[7];
+        Py_INCREF(rate_int);
+    }
+    double out[4];
+    for (int i = 0; i < 4; i++) {
+        out[i] = PyFloat_AsDouble(PyList_GET_ITEM(out_l, i));
+        if (out[i] == -1.0 && PyErr_Occurred()) {
+            Py_DECREF(rate_int);
+            return NULL;
+        }
+    }
+    allocate(clip1(t[0]), clip1(t[1]), clip1(t[2]), thrust, mr, mp, my, mt, out, sat_p, sat_n);
+    for (int i = 0; i < 4; i++) {
+        PyObject *f = PyFloat_FromDouble(out[i]);
+        if (f == NULL || PyList_SetItem(out_l, i, f) < 0) {
+            Py_DECREF(rate_int);
+            return NULL;
+        }
+    }
+    if (write_flags(sat_pos_l, sat_p) < 0 || write_flags(sat_neg_l, sat_n) < 0) {
+        Py_DECREF(rate_int);
+        return NULL;
+    }
+    PyObject *motors = PyList_AsTuple(out_l);
+    if (motors == NULL) {
+        Py_DECREF(rate_int);
+        return NULL;
+    }
+    PyObject *r = PyTuple_Pack(2, rate_int, motors);
+    Py_DECREF(rate_int);
+    Py_DECREF(motors);
+    return r;
+}
+
+static PyMethodDef methods[] = {
+    {"rate_and_allocate", (PyCFunction)(void (*)(void))rate_and_allocate, METH_FASTCALL,
+     "rate_and_allocate(rate_sp, gyro_f, ang_acc, rk, rp, rd, rff, rate_int, ri, rlim, integrate, dt, thrust, "
+     "mr, mp, my, mt, sat_pos, sat_neg, out) -> (rate_int, motors): Px4Stack._rate_and_allocate in C"},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_px4rate",
+                                    "The PX4-like rate controller and allocation in C (see sitl/px4.py).", -1,
+                                    methods};
+
+PyMODINIT_FUNC PyInit__px4rate(void)
+{
+    return PyModule_Create(&module);
+}
