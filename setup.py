@@ -3,7 +3,8 @@
 * aircraft/links/_json32.c: the ardupilot-json float32 reply (the same bytes as Python's encoder);
 * aircraft/_vehicle.c: Vehicle.step's JSBSim step and state read (the same VehicleState, bit for bit);
 * sitl/_estimator.c: the built-ins' Estimator.update (the same Estimate, bit for bit);
-* sitl/_px4rate.c: the PX4-like stack's rate controller and allocation (the same motor commands).
+* sitl/_px4rate.c: the PX4-like stack's attitude and rate controllers and allocation (the same motor commands);
+* sitl/_acatt.c: the ArduCopter-like stack's attitude controller (the same rate targets).
 
 Optional: without a C compiler or Python's headers `make setup` still succeeds and the Python code
 runs (the bridge says which encoder it runs: `JsonServer.describe`; `Vehicle.compiled`,
@@ -24,4 +25,6 @@ setup(ext_modules=[Extension("aircraft.links._json32", ["aircraft/links/_json32.
                    Extension("sitl._estimator", ["sitl/_estimator.c"], optional=True,
                              extra_compile_args=_FLAGS),
                    Extension("sitl._px4rate", ["sitl/_px4rate.c"], optional=True,
-                             extra_compile_args=_FLAGS)])
+                             extra_compile_args=_FLAGS + _LIBM),
+                   Extension("sitl._acatt", ["sitl/_acatt.c"], optional=True,
+                             extra_compile_args=_FLAGS + _LIBM)])

@@ -1,7 +1,7 @@
-/* The PX4-like stack's 400 Hz rate controller and control allocation in C: sitl/px4.py
- * Px4Stack._rate_and_allocate (past its spool-up test) and sitl/control/mixer.py Px4Allocator.allocate
- * with the same operations in the same order, so the motor commands, integrators and saturation
- * flags are the Python ones bit for bit.
+/* The PX4-like stack's inner loops in C: sitl/px4.py Px4Stack._rate_and_allocate (400 Hz, past its
+ * spool-up test) with sitl/control/mixer.py Px4Allocator.allocate, and Px4Stack._attitude (200 Hz),
+ * with the same operations in the same order, so the motor commands, integrators, saturation flags
+ * and rate setpoints are the Python ones bit for bit.
  *
  * rate_and_allocate(rate_sp, gyro_f, ang_acc, rk, rp, rd, rff, rate_int, ri, rlim, integrate, dt,
  *                   thrust, mr, mp, my, mt, sat_pos, sat_neg, out) -> (rate_int, motors)
@@ -9,12 +9,16 @@
  * (3 bools) and out (4 floats) are the allocator's lists, written in place as allocate writes them.
  * rate_int is returned as given when `integrate` is false (the Python keeps the same tuple).
  *
+ * attitude(q, q_sp, yaw_w, att_p, yawspeed_sp, rate_max) -> rate_sp (the 3 clamped body-rate setpoints).
+ *
  * Why the values are the same: doubles with -ffp-contract=off, Python's left-to-right evaluation
- * written out, comparisons as Python's (false with NaN), the same branch structure.
+ * written out (x * 0.0 terms kept: they are not 0 for inf and NaN), comparisons as Python's (false
+ * with NaN), the same branch structure, glibc's cos / sin / acos / asin / sqrt as math's.
  * tests/test_flight_stacks.py runs both on flown and on saturating inputs and compares the bits.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include <math.h>
 
 static int vec(PyObject *t, Py_ssize_t n, double *out, const char *what)
 {
@@ -259,7 +263,96 @@ static PyObject *rate_and_allocate(PyObject *self, PyObject *const *args, Py_ssi
     return r;
 }
 
+/* q_from_two_vectors of sitl/control/mathutil.py */
+static void q_from_two(double ax, double ay, double az, double bx, double by, double bz, double *q)
+{
+    double cx = ay * bz - az * by, cy = az * bx - ax * bz, cz = ax * by - ay * bx;
+    double d = ax * bx + ay * by + az * bz;
+    if (d < -0.99999) {
+        double ox, oy, oz;
+        if (fabs(ax) < 0.9)
+            ox = 0.0, oy = az, oz = -ay;
+        else
+            ox = -az, oy = 0.0, oz = ax;
+        double n = sqrt(ox * ox + oy * oy + oz * oz);
+        q[0] = 0.0, q[1] = ox / n, q[2] = oy / n, q[3] = oz / n;
+        return;
+    }
+    double w = 1.0 + d;
+    double n = sqrt(w * w + cx * cx + cy * cy + cz * cz);
+    q[0] = w / n, q[1] = cx / n, q[2] = cy / n, q[3] = cz / n;
+}
+
+static double clampm(double r, double m)
+{
+    return r < -m ? -m : (r > m ? m : r);
+}
+
+/* attitude(q, q_sp, yaw_w, att_p, yawspeed_sp, rate_max) -> rate_sp: Px4Stack._attitude */
+static PyObject *attitude(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 6) {
+        PyErr_SetString(PyExc_TypeError, "attitude(q, q_sp, yaw_w, att_p, yawspeed_sp, rate_max)");
+        return NULL;
+    }
+    double q[4], qd[4], kp[3], rm[3];
+    if (vec(args[0], 4, q, "q") || vec(args[1], 4, qd, "q_sp") || vec(args[3], 3, kp, "att_p")
+        || vec(args[5], 3, rm, "rate_max"))
+        return NULL;
+    double yw = PyFloat_AsDouble(args[2]), ys = PyFloat_AsDouble(args[4]);
+    if (PyErr_Occurred())
+        return NULL;
+    double qw = q[0], qx = q[1], qy = q[2], qz = q[3], dw = qd[0], dx = qd[1], dy = qd[2], dz = qd[3];
+    double qr[4], red[4];
+    q_from_two(2.0 * (qw * qy + qx * qz), 2.0 * (qy * qz - qw * qx), qw * qw - qx * qx - qy * qy + qz * qz,
+               2.0 * (dw * dy + dx * dz), 2.0 * (dy * dz - dw * dx), dw * dw - dx * dx - dy * dy + dz * dz, qr);
+    if (fabs(qr[1]) > 1.0 - 1e-5 || fabs(qr[2]) > 1.0 - 1e-5) {
+        for (int i = 0; i < 4; i++)
+            red[i] = qd[i];
+    } else {                                  /* q_mul(qr, q) */
+        red[0] = qr[0] * qw - qr[1] * qx - qr[2] * qy - qr[3] * qz;
+        red[1] = qr[0] * qx + qr[1] * qw + qr[2] * qz - qr[3] * qy;
+        red[2] = qr[0] * qy - qr[1] * qz + qr[2] * qw + qr[3] * qx;
+        red[3] = qr[0] * qz + qr[1] * qy - qr[2] * qx + qr[3] * qw;
+    }
+    double rw = red[0], rx = red[1], ry = red[2], rz = red[3];
+    double aw = rw, ax = -rx, ay = -ry, az = -rz;
+    double w0 = aw * dw - ax * dx - ay * dy - az * dz;
+    double w3 = aw * dz + ax * dy - ay * dx + az * dw;
+    if (w0 < 0.0) {
+        w0 = -w0;
+        w3 = -w3;
+    }
+    w0 = w0 < -1.0 ? -1.0 : (w0 > 1.0 ? 1.0 : w0);
+    w3 = w3 < -1.0 ? -1.0 : (w3 > 1.0 ? 1.0 : w3);
+    double bw = cos(yw * acos(w0));
+    double bz = sin(yw * asin(w3));
+    double sw = rw * bw - rx * 0.0 - ry * 0.0 - rz * bz;
+    double sx = rw * 0.0 + rx * bw + ry * bz - rz * 0.0;
+    double sy = rw * 0.0 - rx * bz + ry * bw + rz * 0.0;
+    double sz = rw * bz + rx * 0.0 - ry * 0.0 + rz * bw;
+    aw = qw, ax = -qx, ay = -qy, az = -qz;
+    double e0 = aw * sw - ax * sx - ay * sy - az * sz;
+    double e1 = aw * sx + ax * sw + ay * sz - az * sy;
+    double e2 = aw * sy - ax * sz + ay * sw + az * sx;
+    double e3 = aw * sz + ax * sy - ay * sx + az * sw;
+    if (e0 < 0.0) {
+        e1 = -e1;
+        e2 = -e2;
+        e3 = -e3;
+    }
+    double r0 = 2.0 * e1 * kp[0], r1 = 2.0 * e2 * kp[1], r2 = 2.0 * e3 * kp[2];
+    if (ys != 0.0) {                          /* `if ys:` (NaN is true) */
+        r0 += 2.0 * (qw * -qy + -qx * -qz) * ys;
+        r1 += 2.0 * (-qy * -qz - qw * -qx) * ys;
+        r2 += (qw * qw - -qx * -qx - -qy * -qy + -qz * -qz) * ys;
+    }
+    return Py_BuildValue("(ddd)", clampm(r0, rm[0]), clampm(r1, rm[1]), clampm(r2, rm[2]));
+}
+
 static PyMethodDef methods[] = {
+    {"attitude", (PyCFunction)(void (*)(void))attitude, METH_FASTCALL,
+     "attitude(q, q_sp, yaw_w, att_p, yawspeed_sp, rate_max) -> rate_sp: Px4Stack._attitude in C"},
     {"rate_and_allocate", (PyCFunction)(void (*)(void))rate_and_allocate, METH_FASTCALL,
      "rate_and_allocate(rate_sp, gyro_f, ang_acc, rk, rp, rd, rff, rate_int, ri, rlim, integrate, dt, thrust, "
      "mr, mp, my, mt, sat_pos, sat_neg, out) -> (rate_int, motors): Px4Stack._rate_and_allocate in C"},

@@ -29,6 +29,7 @@ import math
 from types import MappingProxyType
 from typing import Mapping, Sequence
 
+from aircraft import native
 from sitl.control.mathutil import (GRAVITY, constrain, sqrt_controller,
                                    sqrt_controller_2d)
 from sitl.control.mixer import ardupilot_mix
@@ -102,6 +103,7 @@ _sqrt = math.sqrt
 _atan2 = math.atan2
 _pi = math.pi
 _tau = 2.0 * math.pi
+_acatt = native.load("sitl._acatt")           # _attitude_rate's attitude part in C (setup.py; optional)
 
 
 # Spellings newer ArduPilot uses for parameters this built-in keeps under their 4.6 names: master
@@ -116,7 +118,10 @@ class ArduCopterStack:
     defaults: Mapping[str, float] = MappingProxyType(DEFAULTS)   # what param.pck?withdefaults=1 reports
     renamed: Mapping[str, Renamed] = RENAMED                      # accepted on PARAM_SET / READ and in SPECs
 
-    def __init__(self, params: dict[str, float] | None = None, *, rate_hz: float = 400.0):
+    def __init__(self, params: dict[str, float] | None = None, *, rate_hz: float = 400.0,
+                 compiled: bool | None = None):
+        # the 400 Hz attitude controller in C where built (None: unless CPSDIFF_PURE_PYTHON=1)
+        self._c_att = _acatt.attitude if native.use(_acatt, compiled) else None
         self.params: dict[str, float] = dict(DEFAULTS)
         if params:
             self.params.update(params)
@@ -1072,6 +1077,12 @@ class ArduCopterStack:
         sq = self._p_att_sq
         if sq is None or not dt > 0.0:
             return self._attitude_rate_generic(est, dt)
+        c = self._c_att
+        if c is not None:                    # the same in C (sitl/_acatt.c), then the rate PIDs below
+            rt_p, rt_q, rt_r = c(sq, self._att_e, self._att_r, self._p_tc_p, self._p_acc_max, self._roll_t,
+                                 self._pitch_t, self._yaw_d, self._yaw_rate_d, self._p_slew_yaw, est.quat,
+                                 self._p_ang_p, dt)
+            return self._rate_pids(rt_p, rt_q, rt_r, est, dt)
         (l0, h0, w0), (l1, h1, w1), (l2, h2, w2), (l3, h3, w3), (l4, h4, w4), (l5, h5, w5) = sq
         # --- Euler input shaping toward the angle targets (input_euler_angle_roll_pitch_yaw)
         ae = self._att_e
@@ -1221,7 +1232,10 @@ class ArduCopterStack:
         elif o < -m:
             o = -m
         rt_r = o + ff_r
-        # --- rate PIDs
+        return self._rate_pids(rt_p, rt_q, rt_r, est, dt)
+
+    def _rate_pids(self, rt_p: float, rt_q: float, rt_r: float, est: Estimate, dt: float) -> tuple[float, float, float]:
+        """The rate PIDs of _attitude_rate: body-rate targets to roll, pitch and yaw outputs (-1..1)."""
         gx, gy, gz = est.gyro
         lim_rp, lim_y = self._limits[0], self._limits[1]
         r_out = self._pid_rll.update(rt_p, gx, dt, lim_rp)

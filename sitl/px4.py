@@ -102,7 +102,7 @@ LANDED_S = 0.3
 TK_DISARMED, TK_SPOOLUP, TK_READY, TK_RAMPUP, TK_FLIGHT = range(5)
 
 _ZERO4 = (0.0, 0.0, 0.0, 0.0)
-_px4rate = native.load("sitl._px4rate")       # _rate_and_allocate in C (setup.py; optional: else Python)
+_px4rate = native.load("sitl._px4rate")       # _rate_and_allocate, _attitude in C (setup.py; optional)
 _sqrt = math.sqrt
 _atan2 = math.atan2
 _cos = math.cos
@@ -140,6 +140,7 @@ class Px4Stack:
         self.rate_hz = rate_hz
         # the 400 Hz rate loop and allocation in C where built (None: unless CPSDIFF_PURE_PYTHON=1)
         self._c_rate = _px4rate.rate_and_allocate if native.use(_px4rate, compiled) else None
+        self._c_att = _px4rate.attitude if native.use(_px4rate, compiled) else None
         self._pos_div = max(1, int(round(rate_hz / POS_HZ)))
         self._att_div = max(1, int(round(rate_hz / ATT_HZ)))
         self._alloc = Px4Allocator((0.1, -0.1, 0.1, -0.1), (0.1, -0.1, -0.1, 0.1), (0.05, 0.05, -0.05, -0.05))
@@ -1123,6 +1124,10 @@ class Px4Stack:
 
     # ------------------------------------------------------------------ attitude (200 Hz)
     def _attitude(self, est: Estimate) -> None:
+        c = self._c_att
+        if c is not None:                    # the same in C (sitl/_px4rate.c)
+            self._rate_sp = c(est.quat, self._q_sp, self._yaw_w, self._att_p, self._yawspeed_sp, self._rate_max)
+            return
         # (q_dcm_z, q_mul and constrain written out where they run at 200 Hz)
         q = est.quat
         qw, qx, qy, qz = q

@@ -19,7 +19,7 @@ from sitl.control.mathutil import sqrt_controller
 from sitl.control.mixer import Px4Allocator, ardupilot_mix
 from sitl.control.scurve import SCurve, advance_legs
 from sitl.control.velsmooth import VelocitySmoothing
-from sitl.core import LandedState, MissionState, NavItem
+from sitl.core import Estimate, LandedState, MissionState, NavItem
 from sitl.estimator import Estimator
 from sitl.px4 import Px4Stack
 
@@ -410,9 +410,10 @@ def test_the_c_estimator_is_the_python_one_bit_for_bit() -> None:
 
 
 def test_the_c_px4_rate_loop_is_the_python_one_bit_for_bit() -> None:
-    """sitl/_px4rate.c against Px4Stack._rate_and_allocate's Python: a whole closed-loop flight (take-off,
-    legs, landing) with every motor command compared, then random rate setpoints and thrusts that
-    saturate the allocation, with the integrators and saturation flags compared after each step."""
+    """sitl/_px4rate.c against Px4Stack._rate_and_allocate's and _attitude's Python: a whole closed-loop
+    flight with every motor command compared, then random rate setpoints and thrusts that saturate the
+    allocation (the integrators and saturation flags compared after each step), then random attitudes,
+    setpoints (opposite thrust axes among them) and yaw rates through the attitude controller."""
     import random
 
     from sitl import px4 as px4_module
@@ -454,3 +455,62 @@ def test_the_c_px4_rate_loop_is_the_python_one_bit_for_bit() -> None:
         assert c._alloc.sat_pos == py._alloc.sat_pos and c._alloc.sat_neg == py._alloc.sat_neg, i
         saturated += any(c._alloc.sat_pos) or any(c._alloc.sat_neg)
     assert saturated > 100
+
+    def unit_quat() -> tuple[float, float, float, float]:
+        q = [rnd.gauss(0.0, 1.0) for _ in range(4)]
+        n = math.sqrt(sum(x * x for x in q))
+        return tuple(x / n for x in q)
+
+    for i in range(3000):                                  # the 200 Hz attitude controller
+        q, q_sp = unit_quat(), unit_quat() if i % 50 else (1.0, 0.0, 0.0, 0.0)
+        if i % 7 == 0:
+            q_sp = (q[0], -q[1], -q[2], q[3])                # near-opposite thrust axes
+        ys = rnd.choice((0.0, rnd.uniform(-3.0, 3.0)))
+        for s in (c, py):
+            s._q_sp, s._yawspeed_sp = q_sp, ys
+        est = Estimate(0.0, (0.0,) * 3, (0.0,) * 3, q)
+        c._attitude(est)
+        py._attitude(est)
+        assert [x.hex() for x in c._rate_sp] == [x.hex() for x in py._rate_sp], i
+
+
+def test_the_c_arducopter_attitude_is_the_python_one_bit_for_bit() -> None:
+    """sitl/_acatt.c against ArduCopterStack._attitude_rate's Python: a whole closed-loop flight with every
+    motor command compared, then random attitude targets, yaw errors beyond +-pi (the wrap) and rates
+    that saturate the square-root controllers, with the rate outputs and the shaped attitude compared."""
+    import random
+
+    from sitl import arducopter as arducopter_module
+    if arducopter_module._acatt is None:
+        pytest.skip("sitl/_acatt.c not built (make setup builds it where a C compiler is)")
+    spec = [(TAKEOFF, None, None, 10.0, 0.0), (WAYPOINT, 40.0, 0.0, 10.0, 0.0), (WAYPOINT, 0.0, 30.0, 15.0, 0.0),
+            (LAND, None, None, 0.0, 0.0)]
+    loops = []
+    for compiled in (True, False):
+        stack = ArduCopterStack(compiled=compiled)
+        assert (stack._c_att is not None) == compiled
+        veh, est = Vehicle(HOME, compiled=False), Estimator(HOME, Sensors(3), compiled=False)
+        stack.update(est.update(veh.state), veh.dt)
+        stack.set_mission(mission("arducopter", spec))
+        assert stack.set_mode("GUIDED")[0] and stack.arm()[0] and stack.start_mission(0)[0]
+        motors, out, up = (0.0,) * 4, [], 0.0
+        for _ in range(16000):
+            state = veh.step(motors)
+            e = est.update(state)
+            motors = stack.update(e, veh.dt)
+            out.append(tuple(m.hex() for m in motors))
+            up = max(up, -state.pos_ned[2])
+        loops.append((out, stack, e))
+        assert up > 9.0                                    # it flew the mission's legs
+    assert loops[0][0] == loops[1][0]
+    (_, c, e), (_, py, _) = loops
+    rnd = random.Random(6)
+    for i in range(3000):
+        roll, pitch = rnd.uniform(-0.8, 0.8), rnd.uniform(-0.8, 0.8)
+        yaw = rnd.uniform(-3.0 * math.pi, 3.0 * math.pi)
+        rate = rnd.uniform(-2.0, 2.0)
+        for s in (c, py):
+            s._roll_t, s._pitch_t, s._yaw_d, s._yaw_rate_d = roll, pitch, yaw, rate
+        a, b = c._attitude_rate(e, 0.0025), py._attitude_rate(e, 0.0025)
+        assert [x.hex() for x in a] == [x.hex() for x in b], i
+        assert [x.hex() for x in c._att_e + c._att_r] == [x.hex() for x in py._att_e + py._att_r], i

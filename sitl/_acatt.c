@@ -1,0 +1,202 @@
+/* The ArduCopter-like stack's 400 Hz attitude controller in C: sitl/arducopter.py
+ * ArduCopterStack._attitude_rate up to its rate PIDs (the Euler input shaping, the attitude error,
+ * the square-root angle controllers and the feed-forward), with the same operations in the same
+ * order, so the rate targets and the shaped attitude are the Python ones bit for bit.
+ *
+ * attitude(sq, ae, ar, tc_p, acc_max, roll_t, pitch_t, yaw_d, yaw_rate_d, slew_yaw, quat, ang_p, dt)
+ *   -> (rt_p, rt_q, rt_r)
+ * sq: the six (limit, offset, weight) triples of the square-root controllers (_p_att_sq); ae, ar:
+ * the shaped Euler angles and rates (lists of 3 floats, written in place as the Python writes them).
+ *
+ * Why the values are the same: doubles with -ffp-contract=off, Python's left-to-right evaluation
+ * written out, glibc's sqrt / atan2 / cos / sin as math's (built with -fno-builtin-cos / -sin),
+ * Python's float % written out (the sign of the divisor). tests/test_flight_stacks.py compares both.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+
+static const double PI = 3.141592653589793, TAU = 6.283185307179586;   /* math.pi, 2.0 * math.pi */
+
+/* x % y for Python floats (Objects/floatobject.c float_rem) */
+static double pymod(double x, double y)
+{
+    double m = fmod(x, y);
+    if (m != 0.0) {
+        if ((y < 0.0) != (m < 0.0))
+            m += y;
+    } else {
+        m = copysign(0.0, y);
+    }
+    return m;
+}
+
+/* the angle wrapped to [-pi, pi) as `if not -pi <= x < pi: x = (x + pi) % tau - pi` */
+static double wrap(double x)
+{
+    if (!(-PI <= x && x < PI))
+        x = pymod(x + PI, TAU) - PI;
+    return x;
+}
+
+/* sqrt_controller written out as _attitude_rate does: (l, h, w) of sq, the linear gain k */
+static double sqrt_ctl(double x, double l, double h, double w, double k, double dt)
+{
+    double d;
+    if (x > l)
+        d = sqrt(w * (x - h));
+    else if (x < -l)
+        d = -sqrt(w * (-x - h));
+    else
+        d = x * k;
+    double m = (x > 0.0 ? x : -x) / dt;
+    if (d > m)
+        d = m;
+    else if (d < -m)
+        d = -m;
+    return d;
+}
+
+/* d limited to r +- dv */
+static double slew(double d, double r, double dv)
+{
+    return d > r + dv ? r + dv : (d < r - dv ? r - dv : d);
+}
+
+static int vec(PyObject *t, Py_ssize_t n, double *out)
+{
+    PyObject *f = PySequence_Fast(t, "attitude: a sequence of floats was expected");
+    if (f == NULL)
+        return -1;
+    if (PySequence_Fast_GET_SIZE(f) != n) {
+        Py_DECREF(f);
+        PyErr_Format(PyExc_TypeError, "attitude: %zd floats expected", n);
+        return -1;
+    }
+    for (Py_ssize_t i = 0; i < n; i++) {
+        out[i] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(f, i));
+        if (out[i] == -1.0 && PyErr_Occurred()) {
+            Py_DECREF(f);
+            return -1;
+        }
+    }
+    Py_DECREF(f);
+    return 0;
+}
+
+static int num(PyObject *o, double *out)
+{
+    *out = PyFloat_AsDouble(o);
+    return (*out == -1.0 && PyErr_Occurred()) ? -1 : 0;
+}
+
+static int store(PyObject *list, double a, double b, double c)
+{
+    double v[3] = {a, b, c};
+    for (int i = 0; i < 3; i++) {
+        PyObject *f = PyFloat_FromDouble(v[i]);
+        if (f == NULL || PyList_SetItem(list, i, f) < 0)
+            return -1;
+    }
+    return 0;
+}
+
+static PyObject *attitude(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 13) {
+        PyErr_SetString(PyExc_TypeError, "attitude takes 13 arguments");
+        return NULL;
+    }
+    PyObject *sq_t = args[0], *ae_l = args[1], *ar_l = args[2];
+    if (!PyTuple_Check(sq_t) || PyTuple_GET_SIZE(sq_t) != 6 || !PyList_Check(ae_l) || PyList_GET_SIZE(ae_l) != 3
+        || !PyList_Check(ar_l) || PyList_GET_SIZE(ar_l) != 3) {
+        PyErr_SetString(PyExc_TypeError, "attitude: sq a 6-tuple of triples, ae and ar lists of 3 floats");
+        return NULL;
+    }
+    double sq[6][3], ae[3], ar[3], acc[3], q[4], kp[3], tc_p, roll_t, pitch_t, yaw_d, yaw_rate_d, sl, dt;
+    for (int i = 0; i < 6; i++) {
+        if (vec(PyTuple_GET_ITEM(sq_t, i), 3, sq[i]) < 0)
+            return NULL;
+    }
+    if (vec(ae_l, 3, ae) || vec(ar_l, 3, ar) || num(args[3], &tc_p) || vec(args[4], 3, acc) || num(args[5], &roll_t)
+        || num(args[6], &pitch_t) || num(args[7], &yaw_d) || num(args[8], &yaw_rate_d) || num(args[9], &sl)
+        || vec(args[10], 4, q) || vec(args[11], 3, kp) || num(args[12], &dt))
+        return NULL;
+    double ae0 = ae[0], ae1 = ae[1], ae2 = ae[2], ar0 = ar[0], ar1 = ar[1], ar2 = ar[2], d, x;
+    /* roll, pitch: shaped toward their targets */
+    d = sqrt_ctl(roll_t - ae0, sq[0][0], sq[0][1], sq[0][2], tc_p, dt);
+    d = slew(d, ar0, acc[0] * dt);
+    ar0 = d;
+    ae0 += d * dt;
+    d = sqrt_ctl(pitch_t - ae1, sq[1][0], sq[1][1], sq[1][2], tc_p, dt);
+    d = slew(d, ar1, acc[1] * dt);
+    ar1 = d;
+    ae1 += d * dt;
+    /* yaw: slew limited by ATC_SLEW_YAW, with the turn-rate feed-forward */
+    d = sqrt_ctl(wrap(yaw_d - ae2), sq[2][0], sq[2][1], sq[2][2], tc_p, dt);
+    d += yaw_rate_d;
+    d = d > sl ? sl : (d < -sl ? -sl : d);
+    d = slew(d, ar2, acc[2] * dt);
+    ar2 = d;
+    x = wrap(ae2 + d * dt);
+    ae2 = x;
+    if (store(ae_l, ae0, ae1, ae2) < 0 || store(ar_l, ar0, ar1, ar2) < 0)
+        return NULL;
+    /* attitude error conj(q) * target (q_from_euler, q_mul) */
+    double cr = cos(0.5 * ae0), sr = sin(0.5 * ae0), cp = cos(0.5 * ae1), sp = sin(0.5 * ae1);
+    double cy = cos(0.5 * ae2), sy = sin(0.5 * ae2);
+    double bw = cr * cp * cy + sr * sp * sy;
+    double bx = sr * cp * cy - cr * sp * sy;
+    double by = cr * sp * cy + sr * cp * sy;
+    double bz = cr * cp * sy - sr * sp * cy;
+    double aw = q[0], ax = -q[1], ay = -q[2], az = -q[3];
+    double ew = aw * bw - ax * bx - ay * by - az * bz;
+    double ex = aw * bx + ax * bw + ay * bz - az * by;
+    double ey = aw * by - ax * bz + ay * bw + az * bx;
+    double ez = aw * bz + ax * by - ay * bx + az * bw;
+    if (ew < 0.0) {
+        ew = -ew;
+        ex = -ex;
+        ey = -ey;
+        ez = -ez;
+    }
+    double vn = sqrt(ex * ex + ey * ey + ez * ez);
+    if (vn > 1e-9) {
+        double ang = 2.0 * atan2(vn, ew) / vn;
+        ex *= ang;
+        ey *= ang;
+        ez *= ang;
+    } else {
+        ex *= 2.0;
+        ey *= 2.0;
+        ez *= 2.0;
+    }
+    /* feed-forward: Euler rate target -> body rates at the target attitude */
+    sr = sin(ae0);
+    cr = cos(ae0);
+    sp = sin(ae1);
+    cp = cos(ae1);
+    double ff_p = ar0 - sp * ar2;
+    double ff_q = cr * ar1 + sr * cp * ar2;
+    double ff_r = -sr * ar1 + cr * cp * ar2;
+    double rt_p = sqrt_ctl(ex, sq[3][0], sq[3][1], sq[3][2], kp[0], dt) + ff_p;
+    double rt_q = sqrt_ctl(ey, sq[4][0], sq[4][1], sq[4][2], kp[1], dt) + ff_q;
+    double rt_r = sqrt_ctl(ez, sq[5][0], sq[5][1], sq[5][2], kp[2], dt) + ff_r;
+    return Py_BuildValue("(ddd)", rt_p, rt_q, rt_r);
+}
+
+static PyMethodDef methods[] = {
+    {"attitude", (PyCFunction)(void (*)(void))attitude, METH_FASTCALL,
+     "attitude(sq, ae, ar, tc_p, acc_max, roll_t, pitch_t, yaw_d, yaw_rate_d, slew_yaw, quat, ang_p, dt) -> "
+     "(rt_p, rt_q, rt_r): ArduCopterStack._attitude_rate before its rate PIDs, in C"},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_acatt",
+                                    "The ArduCopter-like attitude controller in C (see sitl/arducopter.py).", -1,
+                                    methods};
+
+PyMODINIT_FUNC PyInit__acatt(void)
+{
+    return PyModule_Create(&module);
+}
