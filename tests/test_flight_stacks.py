@@ -409,6 +409,28 @@ def test_the_c_estimator_is_the_python_one_bit_for_bit() -> None:
     assert not truth.compiled and truth.update(states[-1]).pos_ned == states[-1].pos_ned
 
 
+def _closed_loop(stack, family: str, steps: int = 16000) -> tuple[list, object, Estimate]:
+    """A take-off, two legs and a landing flown by `stack` against the Python vehicle and estimator:
+    every motor command's bits, the stack, the last estimate (for the C-against-Python tests)."""
+    spec = [(TAKEOFF, None, None, 10.0, 0.0), (WAYPOINT, 40.0, 0.0, 10.0, 0.0), (WAYPOINT, 40.0, 30.0, 15.0, 0.0),
+            (LAND, None, None, 0.0, 0.0)]
+    veh, est = Vehicle(HOME, compiled=False), Estimator(HOME, Sensors(3), compiled=False)
+    stack.update(est.update(veh.state), veh.dt)
+    stack.set_mission(mission(family, spec))
+    if family == "arducopter":
+        assert stack.set_mode("GUIDED")[0]
+    assert stack.arm()[0] and stack.start_mission(0)[0]
+    motors, out, up = (0.0,) * 4, [], 0.0
+    for _ in range(steps):
+        state = veh.step(motors)
+        e = est.update(state)
+        motors = stack.update(e, veh.dt)
+        out.append(tuple(m.hex() for m in motors))
+        up = max(up, -state.pos_ned[2])
+    assert up > 9.0                                        # it flew the mission's legs
+    return out, stack, e
+
+
 def test_the_c_px4_rate_loop_is_the_python_one_bit_for_bit() -> None:
     """sitl/_px4rate.c against Px4Stack._rate_and_allocate's and _attitude's Python: a whole closed-loop
     flight with every motor command compared, then random rate setpoints and thrusts that saturate the
@@ -419,26 +441,8 @@ def test_the_c_px4_rate_loop_is_the_python_one_bit_for_bit() -> None:
     from sitl import px4 as px4_module
     if px4_module._px4rate is None:
         pytest.skip("sitl/_px4rate.c not built (make setup builds it where a C compiler is)")
-    spec = [(TAKEOFF, None, None, 10.0, 0.0), (WAYPOINT, 40.0, 0.0, 10.0, 0.0), (WAYPOINT, 40.0, 30.0, 15.0, 0.0),
-            (LAND, None, None, 0.0, 0.0)]
-    loops = []
-    for compiled in (True, False):
-        stack = Px4Stack(compiled=compiled)
-        assert (stack._c_rate is not None) == compiled
-        veh, est = Vehicle(HOME, compiled=False), Estimator(HOME, Sensors(3), compiled=False)
-        stack.update(est.update(veh.state), veh.dt)
-        stack.set_mission(mission("px4", spec))
-        assert stack.arm()[0] and stack.start_mission(0)[0]
-        motors, out, up = (0.0,) * 4, [], 0.0
-        for _ in range(16000):
-            state = veh.step(motors)
-            motors = stack.update(est.update(state), veh.dt)
-            out.append(tuple(m.hex() for m in motors))
-            up = max(up, -state.pos_ned[2])
-        loops.append((out, stack))
-        assert up > 9.0                                    # it flew the mission's legs
-    assert loops[0][0] == loops[1][0]
-    c, py = loops[0][1], loops[1][1]
+    (motors_c, c, _), (motors_py, py, _) = (_closed_loop(Px4Stack(compiled=k), "px4") for k in (True, False))
+    assert c._c_rate is not None and py._c_rate is None and motors_c == motors_py
     rnd = random.Random(4)
     c._landed = py._landed = False
     c._airborne = py._airborne = True
@@ -483,27 +487,9 @@ def test_the_c_arducopter_attitude_is_the_python_one_bit_for_bit() -> None:
     from sitl import arducopter as arducopter_module
     if arducopter_module._acatt is None:
         pytest.skip("sitl/_acatt.c not built (make setup builds it where a C compiler is)")
-    spec = [(TAKEOFF, None, None, 10.0, 0.0), (WAYPOINT, 40.0, 0.0, 10.0, 0.0), (WAYPOINT, 0.0, 30.0, 15.0, 0.0),
-            (LAND, None, None, 0.0, 0.0)]
-    loops = []
-    for compiled in (True, False):
-        stack = ArduCopterStack(compiled=compiled)
-        assert (stack._c_att is not None) == compiled
-        veh, est = Vehicle(HOME, compiled=False), Estimator(HOME, Sensors(3), compiled=False)
-        stack.update(est.update(veh.state), veh.dt)
-        stack.set_mission(mission("arducopter", spec))
-        assert stack.set_mode("GUIDED")[0] and stack.arm()[0] and stack.start_mission(0)[0]
-        motors, out, up = (0.0,) * 4, [], 0.0
-        for _ in range(16000):
-            state = veh.step(motors)
-            e = est.update(state)
-            motors = stack.update(e, veh.dt)
-            out.append(tuple(m.hex() for m in motors))
-            up = max(up, -state.pos_ned[2])
-        loops.append((out, stack, e))
-        assert up > 9.0                                    # it flew the mission's legs
-    assert loops[0][0] == loops[1][0]
-    (_, c, e), (_, py, _) = loops
+    (motors_c, c, e), (motors_py, py, _) = (_closed_loop(ArduCopterStack(compiled=k), "arducopter")
+                                             for k in (True, False))
+    assert c._c_att is not None and py._c_att is None and motors_c == motors_py
     rnd = random.Random(6)
     for i in range(3000):
         roll, pitch = rnd.uniform(-0.8, 0.8), rnd.uniform(-0.8, 0.8)
