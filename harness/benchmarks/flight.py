@@ -13,7 +13,8 @@
   pool and with fresh processes, best of ROUNDS, alternating;
 * `fixed.<name>.launch_to_armed_s`, `fixed.<name>.disarm_to_end_s`, `fixed.<name>.per_run_s` (their
   sum) with a `_fresh` twin: the part of one built-in run that is not flight, warm against fresh;
-* `campaign.paper_ar.workers<W>.evaluations_per_min` (warm pool, the default) next to `..._fresh`.
+* `campaign.paper_ar.workers<W>.evaluations_per_min` (warm pool, the default) next to `..._fresh`,
+  and for 2 workers `..._python` (warm, CPSDIFF_PURE_PYTHON=1: the C modules off).
 """
 from __future__ import annotations
 
@@ -207,7 +208,9 @@ def _fixed_cost(Figure) -> Iterator:
 
 
 def campaign() -> Iterator:
-    """Evaluations per minute of a short AR campaign on the paper scenario (one worker, then the default)."""
+    """Evaluations per minute of a short AR campaign on the paper scenario (one worker, then the default):
+    through the warm pool, with fresh processes, and (2 workers) with the C modules off."""
+    from aircraft import native
     from harness.benchmarks.registry import Figure
     from harness.campaigns.campaign import run_campaign
     from harness.config import load_scenario
@@ -216,12 +219,24 @@ def campaign() -> Iterator:
     sc = load_scenario(os.path.join(root, "scenarios", "paper.yaml"))
     iterations = int(os.environ.get("CPSDIFF_BENCH_CAMPAIGN_ITER", "8"))
     for workers in (1, 2):
-        for warm, kind in ((True, ""), (False, "_fresh")):
-            with tempfile.TemporaryDirectory() as tmp:
-                t0 = time.perf_counter()
-                summary = run_campaign(sc, "ar", iterations, 1, os.path.join(tmp, "bench.db"), workers=workers,
-                                       instance_base=150, progress=lambda p: None, warm=warm)
-                wall = time.perf_counter() - t0
+        kinds = ((True, "", False), (False, "_fresh", False)) + (((True, "_python", True),) if workers == 2 else ())
+        for warm, kind, pure in kinds:
+            saved = os.environ.get(native.ENV)
+            os.environ[native.ENV] = "1" if pure else "0"      # the workers and their processes inherit it
+            try:
+                with tempfile.TemporaryDirectory() as tmp:
+                    t0 = time.perf_counter()
+                    summary = run_campaign(sc, "ar", iterations, 1, os.path.join(tmp, "bench.db"), workers=workers,
+                                           instance_base=150, progress=lambda p: None, warm=warm)
+                    wall = time.perf_counter() - t0
+            finally:
+                if saved is None:
+                    os.environ.pop(native.ENV, None)
+                else:
+                    os.environ[native.ENV] = saved
+            broken = {k: n for k, n in summary.status_counts.get("pair", {}).items() if k in ("died", "error")}
+            if broken:       # a rate of runs that never flew would measure nothing
+                raise RuntimeError(f"campaign bench: evaluations that did not fly: {broken}")
             per_min = summary.evaluations / wall * 60.0
             yield Figure(f"campaign.paper_ar.workers{workers}.evaluations_per_min{kind}", per_min, "eval/min")
             yield Figure(f"campaign.paper_ar.workers{workers}.minutes_per_100{kind}", 100.0 / per_min, "min")
