@@ -4,7 +4,8 @@
 * aircraft/_vehicle.c: Vehicle.step's JSBSim step and state read (the same VehicleState, bit for bit);
 * sitl/_estimator.c: the built-ins' Estimator.update (the same Estimate, bit for bit);
 * sitl/_px4rate.c: the PX4-like stack's attitude and rate controllers and allocation (the same motor commands);
-* sitl/_acatt.c: the ArduCopter-like stack's attitude controller (the same rate targets).
+* sitl/_acatt.c: the ArduCopter-like stack's attitude controller (the same rate targets);
+* sitl/control/_pid.c: the PID building block (the same outputs and state).
 
 Optional: without a C compiler or Python's headers `make setup` still succeeds and the Python code
 runs (the bridge says which encoder it runs: `JsonServer.describe`; `Vehicle.compiled`,
@@ -27,4 +28,6 @@ setup(ext_modules=[Extension("aircraft.links._json32", ["aircraft/links/_json32.
                    Extension("sitl._px4rate", ["sitl/_px4rate.c"], optional=True,
                              extra_compile_args=_FLAGS + _LIBM),
                    Extension("sitl._acatt", ["sitl/_acatt.c"], optional=True,
-                             extra_compile_args=_FLAGS + _LIBM)])
+                             extra_compile_args=_FLAGS + _LIBM),
+                   Extension("sitl.control._pid", ["sitl/control/_pid.c"], optional=True,
+                             extra_compile_args=_FLAGS)])

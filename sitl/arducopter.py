@@ -104,6 +104,7 @@ _atan2 = math.atan2
 _pi = math.pi
 _tau = 2.0 * math.pi
 _acatt = native.load("sitl._acatt")           # _attitude_rate's attitude part in C (setup.py; optional)
+_pid = native.load("sitl.control._pid")       # the PID in C (setup.py; optional)
 
 
 # Spellings newer ArduPilot uses for parameters this built-in keeps under their 4.6 names: master
@@ -120,8 +121,9 @@ class ArduCopterStack:
 
     def __init__(self, params: dict[str, float] | None = None, *, rate_hz: float = 400.0,
                  compiled: bool | None = None):
-        # the 400 Hz attitude controller in C where built (None: unless CPSDIFF_PURE_PYTHON=1)
+        # the 400 Hz attitude controller and the PIDs in C where built (None: unless CPSDIFF_PURE_PYTHON=1)
         self._c_att = _acatt.attitude if native.use(_acatt, compiled) else None
+        self._pid_cls = _pid.PID if native.use(_pid, compiled) else PID
         self.params: dict[str, float] = dict(DEFAULTS)
         if params:
             self.params.update(params)
@@ -164,12 +166,13 @@ class ArduCopterStack:
 
     # ------------------------------------------------------------------ parameters
     def _pids(self) -> None:
-        self._pid_rll = PID(0, 0, 0, 0)
-        self._pid_pit = PID(0, 0, 0, 0)
-        self._pid_yaw = PID(0, 0, 0, 0)
-        self._pid_vn = PID(0, 0, 0, 0)
-        self._pid_ve = PID(0, 0, 0, 0)
-        self._pid_accz = PID(0, 0, 0, 0)
+        pid = self._pid_cls
+        self._pid_rll = pid(0, 0, 0, 0)
+        self._pid_pit = pid(0, 0, 0, 0)
+        self._pid_yaw = pid(0, 0, 0, 0)
+        self._pid_vn = pid(0, 0, 0, 0)
+        self._pid_ve = pid(0, 0, 0, 0)
+        self._pid_accz = pid(0, 0, 0, 0)
 
     def _apply_params(self) -> None:
         p = self.params

@@ -500,3 +500,41 @@ def test_the_c_arducopter_attitude_is_the_python_one_bit_for_bit() -> None:
         a, b = c._attitude_rate(e, 0.0025), py._attitude_rate(e, 0.0025)
         assert [x.hex() for x in a] == [x.hex() for x in b], i
         assert [x.hex() for x in c._att_e + c._att_r] == [x.hex() for x in py._att_e + py._att_r], i
+
+
+def test_the_c_pid_is_the_python_one_bit_for_bit() -> None:
+    """sitl/control/_pid.c against sitl/control/pid.py: random targets, measurements and limit flags through
+    every filter and gain setting (no I, IMAX, int gains), dt changes and dt 0, resets with and without
+    an integrator; the output and every attribute compared by bits."""
+    import random
+
+    from sitl.control import pid as pid_module
+    from sitl.control.pid import PID
+    from sitl import arducopter as arducopter_module
+    if arducopter_module._pid is None:
+        pytest.skip("sitl/control/_pid.c not built (make setup builds it where a C compiler is)")
+    CPID = arducopter_module._pid.PID
+    assert CPID is not PID and ArduCopterStack()._pid_cls is CPID and ArduCopterStack(compiled=False)._pid_cls is PID
+    names = list(PID.__slots__)
+    rnd = random.Random(8)
+
+    def bits(p) -> list:                                   # the Python class keeps int gains as given
+        return [(n, v if isinstance(v, bool) else float(v).hex()) for n in names for v in (getattr(p, n),)]
+
+    settings = [dict(kp=0, ki=0, kd=0, imax=0), dict(kp=0.135, ki=0.135, kd=0.0036, imax=0.5, ff=0.02,
+                flt_t_hz=20.0, flt_e_hz=0.0, flt_d_hz=20.0), dict(kp=2.0, ki=1.0, kd=0.5, imax=0.0, flt_e_hz=5.0)]
+    for kw in settings:
+        c, py = CPID(**kw), PID(**kw)
+        for i in range(4000):
+            if i % 997 == 0:
+                k = rnd.choice((None, 0.3, -0.2))
+                (c.reset(), py.reset()) if k is None else (c.reset(k), py.reset(k))
+            if i % 1500 == 0:
+                c.set_filters(10.0, 2.0, 40.0)
+                py.set_filters(10.0, 2.0, 40.0)
+            dt = rnd.choice((0.0025, 0.0025, 0.0025, 0.01, 0.0))
+            args = (rnd.uniform(-3.0, 3.0), rnd.uniform(-3.0, 3.0), dt)
+            limit = rnd.random() < 0.3
+            a, b = (c.update(*args, limit), py.update(*args, limit)) if i % 2 else (c.update(*args), py.update(*args))
+            assert a.hex() == float(b).hex() and bits(c) == bits(py), (kw, i)
+    assert pid_module.PID is PID
