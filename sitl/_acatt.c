@@ -1,7 +1,9 @@
-/* The ArduCopter-like stack's 400 Hz attitude controller in C: sitl/arducopter.py
+/* The ArduCopter-like stack's 400 Hz attitude controller and motor output in C: sitl/arducopter.py
  * ArduCopterStack._attitude_rate up to its rate PIDs (the Euler input shaping, the attitude error,
- * the square-root angle controllers and the feed-forward), with the same operations in the same
- * order, so the rate targets and the shaped attitude are the Python ones bit for bit.
+ * the square-root angle controllers and the feed-forward), and the tail of _attitude_and_motors
+ * (sitl/control/mixer.py ardupilot_mix, the clip and the thrust linearisation), with the same
+ * operations in the same order, so the rate targets, the shaped attitude, the limit flags and the
+ * motor commands are the Python ones bit for bit.
  *
  * attitude(sq, ae, ar, tc_p, acc_max, roll_t, pitch_t, yaw_d, yaw_rate_d, slew_yaw, quat, ang_p, dt)
  *   -> (rt_p, rt_q, rt_r)
@@ -185,7 +187,143 @@ static PyObject *attitude(PyObject *self, PyObject *const *args, Py_ssize_t narg
     return Py_BuildValue("(ddd)", rt_p, rt_q, rt_r);
 }
 
+/* ardupilot_mix of sitl/control/mixer.py: out (4) and the limit flags (rp, yaw, throttle lower, upper) */
+static void mix(double throttle, double roll, double pitch, double yaw, double tam, double yaw_headroom,
+                double *out, int *lim)
+{
+    int lim_rp = 0, lim_yaw = 0, lim_lo = 0, lim_hi = 0;
+    if (throttle <= 0.0) {
+        throttle = 0.0;
+        lim_lo = 1;
+    }
+    if (throttle >= 1.0) {
+        throttle = 1.0;
+        lim_hi = 1;
+    }
+    if (tam < throttle)
+        tam = throttle;
+    else if (tam > 1.0)
+        tam = 1.0;
+    double r = 0.5 * roll, p = 0.5 * pitch;
+    double m0 = -r + p, m1 = r - p, m2 = r + p, m3 = -r - p;
+    double rp_low = m1 < m0 ? m1 : m0;
+    if (m2 < rp_low)
+        rp_low = m2;
+    if (m3 < rp_low)
+        rp_low = m3;
+    double rp_high = m1 > m0 ? m1 : m0;
+    if (m2 > rp_high)
+        rp_high = m2;
+    if (m3 > rp_high)
+        rp_high = m3;
+    if (rp_high - rp_low > 1.0 || tam < -rp_low)
+        lim_rp = 1;
+    double best = tam > 0.5 ? 0.5 : tam;
+    double yaw_allowed = yaw_headroom;
+    double room = best + rp_low;
+    double r2 = 1.0 - (best + rp_high);
+    if (r2 < room)
+        room = r2;
+    if (room > yaw_allowed)
+        yaw_allowed = room;
+    double y = 0.5 * yaw;
+    if (y > yaw_allowed) {
+        y = yaw_allowed;
+        lim_yaw = 1;
+    } else if (y < -yaw_allowed) {
+        y = -yaw_allowed;
+        lim_yaw = 1;
+    }
+    m0 += y;
+    m1 += y;
+    m2 -= y;
+    m3 -= y;
+    double lo = m1 < m0 ? m1 : m0;
+    if (m2 < lo)
+        lo = m2;
+    if (m3 < lo)
+        lo = m3;
+    double hi = m1 > m0 ? m1 : m0;
+    if (m2 > hi)
+        hi = m2;
+    if (m3 > hi)
+        hi = m3;
+    double scale = 1.0;
+    if (hi - lo > 1.0)
+        scale = 1.0 / (hi - lo);
+    if (tam + lo < 0.0) {
+        double s2 = -tam / lo;
+        if (s2 < scale)
+            scale = s2;
+    }
+    hi *= scale;
+    lo *= scale;
+    best = -lo;
+    double adj = throttle - best;
+    if (scale < 1.0) {
+        lim_rp = lim_yaw = 1;
+        if (adj > 0.0)
+            lim_hi = 1;
+        adj = 0.0;
+    } else if (adj < 0.0) {
+        adj = 0.0;
+    } else if (adj > 1.0 - (best + hi)) {
+        adj = 1.0 - (best + hi);
+        lim_hi = 1;
+    }
+    double base = best + adj;
+    out[0] = base + scale * m0;
+    out[1] = base + scale * m1;
+    out[2] = base + scale * m2;
+    out[3] = base + scale * m3;
+    lim[0] = lim_rp, lim[1] = lim_yaw, lim[2] = lim_lo, lim[3] = lim_hi;
+}
+
+/* motors(thr, roll, pitch, yaw, tam, headroom, out, expo_k, spin_min, spin_max) -> (limits, motors):
+ * the tail of ArduCopterStack._attitude_and_motors: ardupilot_mix into out (a list of 4, written in
+ * place), then the clip to 0..1 and the thrust linearisation (expo_k: (a, b, c, k) or None) */
+static PyObject *motors(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 10 || !PyList_Check(args[6]) || PyList_GET_SIZE(args[6]) != 4) {
+        PyErr_SetString(PyExc_TypeError, "motors(thr, roll, pitch, yaw, tam, headroom, out, expo_k, spin_min, "
+                                         "spin_max), out a list of 4");
+        return NULL;
+    }
+    double v[6], spin_min, spin_max, ek[4];
+    for (int i = 0; i < 6; i++) {
+        if (num(args[i], &v[i]) < 0)
+            return NULL;
+    }
+    if (num(args[8], &spin_min) < 0 || num(args[9], &spin_max) < 0)
+        return NULL;
+    int expo = args[7] != Py_None;
+    if (expo && vec(args[7], 4, ek) < 0)
+        return NULL;
+    double out[4], t[4], m[4];
+    int lim[4];
+    mix(v[0], v[1], v[2], v[3], v[4], v[5], out, lim);
+    for (int i = 0; i < 4; i++) {
+        PyObject *f = PyFloat_FromDouble(out[i]);
+        if (f == NULL || PyList_SetItem(args[6], i, f) < 0)
+            return NULL;
+        t[i] = out[i] < 0.0 ? 0.0 : (out[i] > 1.0 ? 1.0 : out[i]);
+    }
+    if (expo) {
+        for (int i = 0; i < 4; i++)
+            m[i] = spin_min + (ek[0] + sqrt(ek[1] + ek[2] * t[i])) * ek[3];
+    } else {
+        double span = spin_max - spin_min;
+        for (int i = 0; i < 4; i++)
+            m[i] = spin_min + span * t[i];
+    }
+    return Py_BuildValue("((NNNN)(dddd))", PyBool_FromLong(lim[0]), PyBool_FromLong(lim[1]), PyBool_FromLong(lim[2]),
+                         PyBool_FromLong(lim[3]), m[0], m[1], m[2], m[3]);
+}
+
 static PyMethodDef methods[] = {
+    {"motors", (PyCFunction)(void (*)(void))motors, METH_FASTCALL,
+     "motors(thr, roll, pitch, yaw, tam, headroom, out, expo_k, spin_min, spin_max) -> (limits, motors): "
+     "ardupilot_mix and the thrust linearisation of ArduCopterStack._attitude_and_motors, in C"},
     {"attitude", (PyCFunction)(void (*)(void))attitude, METH_FASTCALL,
      "attitude(sq, ae, ar, tc_p, acc_max, roll_t, pitch_t, yaw_d, yaw_rate_d, slew_yaw, quat, ang_p, dt) -> "
      "(rt_p, rt_q, rt_r): ArduCopterStack._attitude_rate before its rate PIDs, in C"},
@@ -193,7 +331,7 @@ static PyMethodDef methods[] = {
 };
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_acatt",
-                                    "The ArduCopter-like attitude controller in C (see sitl/arducopter.py).", -1,
+                                    "The ArduCopter-like attitude controller and motor output in C (see sitl/arducopter.py).", -1,
                                     methods};
 
 PyMODINIT_FUNC PyInit__acatt(void)

@@ -103,7 +103,7 @@ _sqrt = math.sqrt
 _atan2 = math.atan2
 _pi = math.pi
 _tau = 2.0 * math.pi
-_acatt = native.load("sitl._acatt")           # _attitude_rate's attitude part in C (setup.py; optional)
+_acatt = native.load("sitl._acatt")           # the attitude controller and motor output in C (setup.py; optional)
 _pid = native.load("sitl.control._pid")       # the PID in C (setup.py; optional)
 
 
@@ -123,6 +123,7 @@ class ArduCopterStack:
                  compiled: bool | None = None):
         # the 400 Hz attitude controller and the PIDs in C where built (None: unless CPSDIFF_PURE_PYTHON=1)
         self._c_att = _acatt.attitude if native.use(_acatt, compiled) else None
+        self._c_motors = _acatt.motors if native.use(_acatt, compiled) else None
         self._pid_cls = _pid.PID if native.use(_pid, compiled) else PID
         self.params: dict[str, float] = dict(DEFAULTS)
         if params:
@@ -1059,6 +1060,11 @@ class ArduCopterStack:
         if tam < thr:
             tam = thr
         out = self._out
+        c = self._c_motors
+        if c is not None:                    # the same in C (sitl/_acatt.c)
+            self._limits, m = c(thr, r_out, p_out, y_out, tam, self._p_headroom, out, self._p_expo_k, spin_min,
+                                self._p_spin_max)
+            return m
         self._limits = ardupilot_mix(thr, r_out, p_out, y_out, tam, self._p_headroom, out)
         # thrust linearisation (MOT_THST_EXPO) and spin range
         t0, t1, t2, t3 = out

@@ -479,9 +479,11 @@ def test_the_c_px4_rate_loop_is_the_python_one_bit_for_bit() -> None:
 
 
 def test_the_c_arducopter_attitude_is_the_python_one_bit_for_bit() -> None:
-    """sitl/_acatt.c against ArduCopterStack._attitude_rate's Python: a whole closed-loop flight with every
-    motor command compared, then random attitude targets, yaw errors beyond +-pi (the wrap) and rates
-    that saturate the square-root controllers, with the rate outputs and the shaped attitude compared."""
+    """sitl/_acatt.c against ArduCopterStack._attitude_rate's and _attitude_and_motors' Python: a whole
+    closed-loop flight with every motor command compared, then random attitude targets, yaw errors
+    beyond +-pi (the wrap) and rates that saturate the square-root controllers (the rate outputs and
+    the shaped attitude compared), then saturating roll, pitch, yaw and throttle demands through the
+    mixer, with and without thrust linearisation (the motors, the limit flags, the mixer's outputs)."""
     import random
 
     from sitl import arducopter as arducopter_module
@@ -500,6 +502,22 @@ def test_the_c_arducopter_attitude_is_the_python_one_bit_for_bit() -> None:
         a, b = c._attitude_rate(e, 0.0025), py._attitude_rate(e, 0.0025)
         assert [x.hex() for x in a] == [x.hex() for x in b], i
         assert [x.hex() for x in c._att_e + c._att_r] == [x.hex() for x in py._att_e + py._att_r], i
+    # the motor output (ardupilot_mix, the clip, the thrust linearisation) on saturating demands
+    from sitl.arducopter import THROTTLE_UNLIMITED
+    limited = 0
+    for i in range(4000):
+        demand = tuple(rnd.uniform(-1.0, 1.0) for _ in range(3))
+        thr, mix, hover = rnd.uniform(-0.1, 1.1), rnd.uniform(0.1, 0.9), rnd.uniform(0.2, 0.6)
+        for s in (c, py):
+            s._attitude_rate = lambda est, dt, d=demand: d  # noqa: E731 - the demand as the rate loop's output
+            s._spool, s._thr_out, s._thr_mix, s._thr_hover = THROTTLE_UNLIMITED, thr, mix, hover
+            if i == 2000:                                  # no thrust linearisation (MOT_THST_EXPO 0)
+                s._p_expo_k = None
+        a, b = c._attitude_and_motors(e, 0.0025), py._attitude_and_motors(e, 0.0025)
+        assert [x.hex() for x in a] == [x.hex() for x in b], i
+        assert c._limits == py._limits and [x.hex() for x in c._out] == [x.hex() for x in py._out], i
+        limited += any(c._limits)
+    assert limited > 500
 
 
 def test_the_c_pid_is_the_python_one_bit_for_bit() -> None:
