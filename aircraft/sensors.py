@@ -33,9 +33,14 @@ Models (defaults in the constructor):
 from __future__ import annotations
 
 import math
+import types
 from dataclasses import dataclass
 
 import numpy as np
+
+from aircraft import native
+
+_sensors = native.load("aircraft._sensors")     # the per-step readings in C (setup.py; optional: else Python)
 
 __all__ = ["Sensors", "ImuSample", "GpsSample", "BaroSample", "MagSample",
            "isa_pressure_hpa", "isa_temperature_c", "isa_altitude_m"]
@@ -130,7 +135,7 @@ class Sensors:
                  baro_noise_hpa: float = 0.01,
                  mag_noise_gauss: float = 0.003,
                  mag_field_ned_gauss: tuple[float, float, float] | None = None,
-                 mag_declination_deg: float = 0.0) -> None:
+                 mag_declination_deg: float = 0.0, compiled: bool | None = None) -> None:
         if not gps_rate_hz > 0.0:
             raise ValueError(f"gps_rate_hz must be positive, got {gps_rate_hz!r}")
         self.seed = int(seed)
@@ -161,6 +166,12 @@ class Sensors:
         self.mag_noise = mag_noise_gauss
         self._mag_field = mag_field_ned_gauss
         self._mag_decl = math.radians(mag_declination_deg)
+        # imu_raw, baro_raw, baro_alt_m, mag_raw in C where built (None: unless CPSDIFF_PURE_PYTHON=1):
+        # the same draws and values (aircraft/_sensors.c)
+        self.compiled = native.use(_sensors, compiled)
+        if self.compiled:
+            for name in ("imu_raw", "baro_raw", "baro_alt_m", "mag_raw"):
+                setattr(self, name, types.MethodType(getattr(_sensors, name), self))
 
     # ------------------------------------------------------------------ IMU
     def imu(self, state) -> ImuSample:

@@ -165,3 +165,36 @@ def test_sensor_streams_are_independent_of_each_other() -> None:
         b.baro(st)                                             # b reads its barometer a lot more
         b.mag(st)
     assert [a.imu(st) for _ in range(3000)] == [b.imu(st) for _ in range(3000)]   # past a block refill too
+
+
+def test_the_c_readings_are_the_python_ones_bit_for_bit() -> None:
+    """aircraft/_sensors.c against Sensors' Python methods on flown states: imu_raw, baro_raw, baro_alt_m
+    and mag_raw interleaved past several refills of the noise blocks, the magnetometer's field fixed at
+    the first call or given, a barometer above 30 km (handed to the Python); every value's bits and
+    the draws' positions compared."""
+    import random
+    from dataclasses import replace
+
+    from aircraft import sensors as sensors_module
+    from aircraft.geo import Home
+    from aircraft.vehicle import Vehicle
+
+    if sensors_module._sensors is None:
+        pytest.skip("aircraft/_sensors.c not built (make setup builds it where a C compiler is)")
+    veh = Vehicle(Home(40.4222, -86.9322, 180.0), compiled=False)
+    rnd = random.Random(3)
+    states = [veh.step((0.0,) * 4 if i < 50 else tuple(0.6 + rnd.uniform(-0.05, 0.08) for _ in range(4)))
+              for i in range(1500)]
+    states += [replace(states[-1], alt_m=31000.0), replace(states[-1], alt_m=-50.0)]
+    states += [replace(states[-1], alt_m=rnd.uniform(-100.0, 8000.0)) for _ in range(3000)]   # the ISA powers
+
+    for kw in ({}, {"mag_field_ned_gauss": (0.21, -0.01, 0.45)}):
+        c, py = Sensors(7, compiled=True, **kw), Sensors(7, compiled=False, **kw)
+        assert c.compiled and not py.compiled
+        for i, s in enumerate(states * 3):
+            for name in ("imu_raw", "baro_alt_m", "mag_raw", "baro_raw", "imu_raw"):
+                # repr writes every double exactly (-0.0 apart from 0.0)
+                assert repr(getattr(c, name)(s)) == repr(getattr(py, name)(s)), (kw, i, name)
+            for nz in ("_imu", "_baro", "_mag"):
+                assert getattr(c, nz)._i == getattr(py, nz)._i
+        assert c._imu._buf == py._imu._buf and c._mag_field == py._mag_field
