@@ -110,11 +110,6 @@ static int draws(PyObject *nz, Py_ssize_t n, int always_take, double *out)
     return 0;
 }
 
-static PyObject *get_nz(PyObject *sens, PyObject *name)
-{
-    return PyObject_GetAttr(sens, name);
-}
-
 static PyObject *imu_raw(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
     if (nargs != 2) {
@@ -123,7 +118,7 @@ static PyObject *imu_raw(PyObject *self, PyObject *const *args, Py_ssize_t nargs
     }
     PyObject *sens = args[0], *state = args[1];
     double b[6], a[3], g[3], ab[3], gb[3], sa, sg;
-    PyObject *nz = get_nz(sens, s_imu);
+    PyObject *nz = PyObject_GetAttr(sens, s_imu);
     if (nz == NULL)
         return NULL;
     int bad = draws(nz, 6, 0, b);
@@ -143,7 +138,7 @@ static int pressure(PyObject *sens, PyObject *state, double *h_out, double *p_ou
         return -1;
     if (!(h < 30000.0))
         return 1;
-    PyObject *nz = get_nz(sens, s_baro);
+    PyObject *nz = PyObject_GetAttr(sens, s_baro);
     if (nz == NULL)
         return -1;
     int bad = draws(nz, 1, 0, &b);
@@ -224,7 +219,7 @@ static PyObject *mag_raw(PyObject *self, PyObject *const *args, Py_ssize_t nargs
     double bx = (1 - 2 * (yy + zz)) * fn + 2 * (xy + wz) * fe + 2 * (xz - wy) * fd;
     double by = 2 * (xy - wz) * fn + (1 - 2 * (xx + zz)) * fe + 2 * (yz + wx) * fd;
     double bz = 2 * (xz + wy) * fn + 2 * (yz - wx) * fe + (1 - 2 * (xx + yy)) * fd;
-    PyObject *nz = get_nz(sens, s_mag);
+    PyObject *nz = PyObject_GetAttr(sens, s_mag);
     if (nz == NULL)
         return NULL;
     int bad = draws(nz, 3, 1, b);

@@ -26,7 +26,7 @@ typedef struct {
 } Filter;
 
 static PyObject *s_gps_due_s, *s_fix_type, *s_lat, *s_lon, *s_alt, *s_vel_ned, *s_time, *s_quat, *s_euler,
-    *s_pos_ned, *s_vel;
+    *s_pos_ned;
 
 static void Filter_dealloc(Filter *self)
 {
@@ -119,7 +119,7 @@ static int attr_doubles(PyObject *o, PyObject *name, Py_ssize_t n, double *out)
     return r;
 }
 
-/* baro_alt(state) as a double */
+/* f(arg) as a double (the barometer's altitude) */
 static int call_double(PyObject *f, PyObject *arg, double *out)
 {
     PyObject *v = PyObject_CallOneArg(f, arg);
@@ -165,7 +165,7 @@ static PyObject *Filter_update(Filter *self, PyObject *state)
     double *x = self->x;
     if (!self->init) {
         double p0[3], v0[3], b;
-        if (attr_doubles(state, s_pos_ned, 3, p0) < 0 || attr_doubles(state, s_vel, 3, v0) < 0)
+        if (attr_doubles(state, s_pos_ned, 3, p0) < 0 || attr_doubles(state, s_vel_ned, 3, v0) < 0)
             goto done;
         self->init = 1;
         self->t = t;
@@ -345,7 +345,6 @@ PyMODINIT_FUNC PyInit__estimator(void)
     s_quat = PyUnicode_InternFromString("quat");
     s_euler = PyUnicode_InternFromString("euler");
     s_pos_ned = PyUnicode_InternFromString("pos_ned");
-    s_vel = s_vel_ned;
     if (!s_gps_due_s || !s_fix_type || !s_lat || !s_lon || !s_alt || !s_vel_ned || !s_time || !s_quat || !s_euler
         || !s_pos_ned)
         return NULL;
