@@ -9,7 +9,7 @@ STAMP  := $(VENV)/.setup-stamp
 
 setup: $(STAMP)
 
-$(STAMP): pyproject.toml setup.py aircraft/links/_json32.c aircraft/_vehicle.c sitl/_estimator.c sitl/_px4rate.c sitl/_acatt.c sitl/control/_pid.c aircraft/_sensors.c
+$(STAMP): pyproject.toml setup.py aircraft/links/_json32.c aircraft/_vehicle.c sitl/_estimator.c sitl/_px4rate.c sitl/_acatt.c sitl/control/_pid.c aircraft/_sensors.c aircraft/native.h
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev,ray]'

@@ -1,17 +1,16 @@
-"""The compiled modules, each the same results as the Python it stands in for:
+"""The compiled modules, each giving the results of the Python it stands in for, bit for bit:
 
-* aircraft/links/_json32.c: the ardupilot-json float32 reply (the same bytes as Python's encoder);
-* aircraft/_vehicle.c: Vehicle.step's JSBSim step and state read (the same VehicleState, bit for bit);
-* sitl/_estimator.c: the built-ins' Estimator.update (the same Estimate, bit for bit);
-* sitl/_px4rate.c: the PX4-like stack's attitude and rate controllers and allocation (the same motor commands);
-* sitl/_acatt.c: the ArduCopter-like stack's attitude controller (the same rate targets);
-* sitl/control/_pid.c: the PID building block (the same outputs and state);
-* aircraft/_sensors.c: the sensor model's per-step readings (the same draws and values).
+* aircraft/links/_json32.c: the ardupilot-json float32 reply and servo packets;
+* aircraft/_vehicle.c: Vehicle.step's JSBSim step and state read;
+* aircraft/_sensors.c: the sensor model's per-step readings;
+* sitl/_estimator.c: the built-ins' Estimator.update;
+* sitl/_px4rate.c: the PX4-like stack's attitude and rate controllers and allocation;
+* sitl/_acatt.c: the ArduCopter-like stack's attitude controller and motor output;
+* sitl/control/_pid.c: the PID building block;
+* aircraft/native.h: the helpers they share (aircraft/native.py loads the modules).
 
 Optional: without a C compiler or Python's headers `make setup` still succeeds and the Python code
-runs (the bridge says which encoder it runs: `JsonServer.describe`; `Vehicle.compiled`,
-`Estimator.compiled`).
-Everything else is in pyproject.toml.
+runs; CPSDIFF_PURE_PYTHON=1 runs it where they were built. Everything else is in pyproject.toml.
 """
 from setuptools import Extension, setup
 
@@ -20,17 +19,14 @@ from setuptools import Extension, setup
 _FLAGS = ["-O2", "-ffp-contract=off"]
 _LIBM = ["-fno-builtin-cos", "-fno-builtin-sin", "-fno-builtin-sincos", "-fno-builtin-pow"]
 
-setup(ext_modules=[Extension("aircraft.links._json32", ["aircraft/links/_json32.c"], optional=True,
-                             extra_compile_args=_FLAGS),
-                   Extension("aircraft._vehicle", ["aircraft/_vehicle.c"], optional=True,
-                             extra_compile_args=_FLAGS + _LIBM),
-                   Extension("sitl._estimator", ["sitl/_estimator.c"], optional=True,
-                             extra_compile_args=_FLAGS),
-                   Extension("sitl._px4rate", ["sitl/_px4rate.c"], optional=True,
-                             extra_compile_args=_FLAGS + _LIBM),
-                   Extension("sitl._acatt", ["sitl/_acatt.c"], optional=True,
-                             extra_compile_args=_FLAGS + _LIBM),
-                   Extension("sitl.control._pid", ["sitl/control/_pid.c"], optional=True,
-                             extra_compile_args=_FLAGS),
-                   Extension("aircraft._sensors", ["aircraft/_sensors.c"], optional=True,
-                             extra_compile_args=_FLAGS + _LIBM)])
+
+
+def _ext(name: str, libm: bool = False) -> Extension:
+    """An optional extension module `name` from its .c file next to the module path, with the flags."""
+    return Extension(name, [name.replace(".", "/") + ".c"], optional=True, include_dirs=["aircraft"],
+                     extra_compile_args=_FLAGS + (_LIBM if libm else []))
+
+
+setup(ext_modules=[_ext("aircraft.links._json32"), _ext("aircraft._vehicle", libm=True),
+                   _ext("aircraft._sensors", libm=True), _ext("sitl._estimator"), _ext("sitl._px4rate", libm=True),
+                   _ext("sitl._acatt", libm=True), _ext("sitl.control._pid")])

@@ -12,48 +12,12 @@
  * glibc's pow as Python's float ** calls it (finite positive bases only), the ISA constants with the
  * digits of sensors.py. tests/test_aircraft_sensors.py compares both on flown states.
  */
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
+#include "native.h"
 #include <math.h>
 
 static const double P0_HPA = 1013.25, T0_K = 288.15, LAPSE = 0.0065, EXP_ = 5.255876113278518;
 static PyObject *s_imu, *s_baro, *s_mag, *s_i, *s_len, *s_buf, *s_take, *s_ab, *s_gb, *s_an, *s_gn, *s_bn, *s_mn,
     *s_field, *s_accel, *s_gyro, *s_alt, *s_quat;
-
-static int num(PyObject *o, PyObject *name, double *out)
-{
-    PyObject *v = PyObject_GetAttr(o, name);
-    if (v == NULL)
-        return -1;
-    *out = PyFloat_AsDouble(v);
-    Py_DECREF(v);
-    return (*out == -1.0 && PyErr_Occurred()) ? -1 : 0;
-}
-
-static int vec(PyObject *o, PyObject *name, Py_ssize_t n, double *out)
-{
-    PyObject *v = PyObject_GetAttr(o, name);
-    if (v == NULL)
-        return -1;
-    PyObject *f = PySequence_Fast(v, "a sequence of floats was expected");
-    Py_DECREF(v);
-    if (f == NULL)
-        return -1;
-    if (PySequence_Fast_GET_SIZE(f) != n) {
-        Py_DECREF(f);
-        PyErr_Format(PyExc_ValueError, "%zd floats expected", n);
-        return -1;
-    }
-    for (Py_ssize_t i = 0; i < n; i++) {
-        out[i] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(f, i));
-        if (out[i] == -1.0 && PyErr_Occurred()) {
-            Py_DECREF(f);
-            return -1;
-        }
-    }
-    Py_DECREF(f);
-    return 0;
-}
 
 /* n draws of the _Normals `nz` into out: `take()` always (always_take), or the imu_raw / baro_raw fast
  * path: i = nz._i; if i + n > nz._len: i = nz.take() else: nz._i = i + n */
@@ -123,8 +87,8 @@ static PyObject *imu_raw(PyObject *self, PyObject *const *args, Py_ssize_t nargs
         return NULL;
     int bad = draws(nz, 6, 0, b);
     Py_DECREF(nz);
-    if (bad || vec(state, s_accel, 3, a) || vec(state, s_gyro, 3, g) || vec(sens, s_ab, 3, ab)
-        || vec(sens, s_gb, 3, gb) || num(sens, s_an, &sa) || num(sens, s_gn, &sg))
+    if (bad || cps_attr_doubles(state, s_accel, 3, 1, a) || cps_attr_doubles(state, s_gyro, 3, 1, g) || cps_attr_doubles(sens, s_ab, 3, 1, ab)
+        || cps_attr_doubles(sens, s_gb, 3, 1, gb) || cps_attr_double(sens, s_an, &sa) || cps_attr_double(sens, s_gn, &sg))
         return NULL;
     return Py_BuildValue("((ddd)(ddd))", a[0] + ab[0] + sa * b[0], a[1] + ab[1] + sa * b[1], a[2] + ab[2] + sa * b[2],
                          g[0] + gb[0] + sg * b[3], g[1] + gb[1] + sg * b[4], g[2] + gb[2] + sg * b[5]);
@@ -134,7 +98,7 @@ static PyObject *imu_raw(PyObject *self, PyObject *const *args, Py_ssize_t nargs
 static int pressure(PyObject *sens, PyObject *state, double *h_out, double *p_out)
 {
     double h, noise, b;
-    if (num(state, s_alt, &h) < 0)
+    if (cps_attr_double(state, s_alt, &h) < 0)
         return -1;
     if (!(h < 30000.0))
         return 1;
@@ -143,10 +107,22 @@ static int pressure(PyObject *sens, PyObject *state, double *h_out, double *p_ou
         return -1;
     int bad = draws(nz, 1, 0, &b);
     Py_DECREF(nz);
-    if (bad || num(sens, s_bn, &noise) < 0)
+    if (bad || cps_attr_double(sens, s_bn, &noise) < 0)
         return -1;
     *h_out = h;
     *p_out = P0_HPA * pow(1.0 - LAPSE * h / T0_K, EXP_) + noise * b;
+    return 0;
+}
+
+/* the ISA altitude of pressure p (hPa), as _T0_OVER_LAPSE * (1.0 - (p / _P0_HPA) ** _INV_EXP) */
+static int isa_alt(double p, double *alt)
+{
+    double q = p / P0_HPA;
+    if (!(q > 0.0)) {                          /* not reached below 30 km (the noise is hundredths of hPa) */
+        PyErr_Format(PyExc_ValueError, "barometer: pressure %g hPa", p);
+        return -1;
+    }
+    *alt = (T0_K / LAPSE) * (1.0 - pow(q, 1.0 / EXP_));
     return 0;
 }
 
@@ -172,10 +148,10 @@ static PyObject *baro_raw(PyObject *self, PyObject *const *args, Py_ssize_t narg
         return NULL;
     if (r > 0)
         return python_method(args[0], "baro_raw", args[1]);
-    double q = p / P0_HPA;
-    if (!(q > 0.0))                            /* not reached below 30 km (the noise is hundredths of hPa) */
-        return PyErr_Format(PyExc_ValueError, "baro_raw: pressure %g hPa", p);
-    return Py_BuildValue("(ddd)", p, T0_K - LAPSE * h - 273.15, (T0_K / LAPSE) * (1.0 - pow(q, 1.0 / EXP_)));
+    double alt;
+    if (isa_alt(p, &alt) < 0)
+        return NULL;
+    return Py_BuildValue("(ddd)", p, T0_K - LAPSE * h - 273.15, alt);
 }
 
 static PyObject *baro_alt_m(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
@@ -190,10 +166,10 @@ static PyObject *baro_alt_m(PyObject *self, PyObject *const *args, Py_ssize_t na
         return NULL;
     if (r > 0)
         return python_method(args[0], "baro_alt_m", args[1]);
-    double q = p / P0_HPA;
-    if (!(q > 0.0))
-        return PyErr_Format(PyExc_ValueError, "baro_alt_m: pressure %g hPa", p);
-    return PyFloat_FromDouble((T0_K / LAPSE) * (1.0 - pow(q, 1.0 / EXP_)));
+    double alt;
+    if (isa_alt(p, &alt) < 0)
+        return NULL;
+    return PyFloat_FromDouble(alt);
 }
 
 static PyObject *mag_raw(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
@@ -211,7 +187,7 @@ static PyObject *mag_raw(PyObject *self, PyObject *const *args, Py_ssize_t nargs
     if (none)                                  /* the field is fixed at the first call: the Python's */
         return python_method(sens, "mag_raw", state);
     double f[3], q[4], b[3], s;
-    if (vec(sens, s_field, 3, f) || vec(state, s_quat, 4, q))
+    if (cps_attr_doubles(sens, s_field, 3, 1, f) || cps_attr_doubles(state, s_quat, 4, 1, q))
         return NULL;
     double fn = f[0], fe = f[1], fd = f[2], w = q[0], x = q[1], y = q[2], z = q[3];
     double xx = x * x, yy = y * y, zz = z * z, xy = x * y, xz = x * z, yz = y * z, wx = w * x, wy = w * y,
@@ -224,7 +200,7 @@ static PyObject *mag_raw(PyObject *self, PyObject *const *args, Py_ssize_t nargs
         return NULL;
     int bad = draws(nz, 3, 1, b);
     Py_DECREF(nz);
-    if (bad || num(sens, s_mn, &s) < 0)
+    if (bad || cps_attr_double(sens, s_mn, &s) < 0)
         return NULL;
     return Py_BuildValue("(ddd)", bx + s * b[0], by + s * b[1], bz + s * b[2]);
 }

@@ -14,8 +14,7 @@
  * written out, glibc's sqrt / atan2 / cos / sin as math's (built with -fno-builtin-cos / -sin),
  * Python's float % written out (the sign of the divisor). tests/test_flight_stacks.py compares both.
  */
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
+#include "native.h"
 #include <math.h>
 
 static const double PI = 3.141592653589793, TAU = 6.283185307179586;   /* math.pi, 2.0 * math.pi */
@@ -65,33 +64,6 @@ static double slew(double d, double r, double dv)
     return d > r + dv ? r + dv : (d < r - dv ? r - dv : d);
 }
 
-static int vec(PyObject *t, Py_ssize_t n, double *out)
-{
-    PyObject *f = PySequence_Fast(t, "attitude: a sequence of floats was expected");
-    if (f == NULL)
-        return -1;
-    if (PySequence_Fast_GET_SIZE(f) != n) {
-        Py_DECREF(f);
-        PyErr_Format(PyExc_TypeError, "attitude: %zd floats expected", n);
-        return -1;
-    }
-    for (Py_ssize_t i = 0; i < n; i++) {
-        out[i] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(f, i));
-        if (out[i] == -1.0 && PyErr_Occurred()) {
-            Py_DECREF(f);
-            return -1;
-        }
-    }
-    Py_DECREF(f);
-    return 0;
-}
-
-static int num(PyObject *o, double *out)
-{
-    *out = PyFloat_AsDouble(o);
-    return (*out == -1.0 && PyErr_Occurred()) ? -1 : 0;
-}
-
 static int store(PyObject *list, double a, double b, double c)
 {
     double v[3] = {a, b, c};
@@ -117,12 +89,13 @@ static PyObject *attitude(PyObject *self, PyObject *const *args, Py_ssize_t narg
     }
     double sq[6][3], ae[3], ar[3], acc[3], q[4], kp[3], tc_p, roll_t, pitch_t, yaw_d, yaw_rate_d, sl, dt;
     for (int i = 0; i < 6; i++) {
-        if (vec(PyTuple_GET_ITEM(sq_t, i), 3, sq[i]) < 0)
+        if (cps_doubles(PyTuple_GET_ITEM(sq_t, i), 3, 1, sq[i]) < 0)
             return NULL;
     }
-    if (vec(ae_l, 3, ae) || vec(ar_l, 3, ar) || num(args[3], &tc_p) || vec(args[4], 3, acc) || num(args[5], &roll_t)
-        || num(args[6], &pitch_t) || num(args[7], &yaw_d) || num(args[8], &yaw_rate_d) || num(args[9], &sl)
-        || vec(args[10], 4, q) || vec(args[11], 3, kp) || num(args[12], &dt))
+    if (cps_doubles(ae_l, 3, 1, ae) || cps_doubles(ar_l, 3, 1, ar) || cps_double(args[3], &tc_p)
+        || cps_doubles(args[4], 3, 1, acc) || cps_double(args[5], &roll_t) || cps_double(args[6], &pitch_t)
+        || cps_double(args[7], &yaw_d) || cps_double(args[8], &yaw_rate_d) || cps_double(args[9], &sl)
+        || cps_doubles(args[10], 4, 1, q) || cps_doubles(args[11], 3, 1, kp) || cps_double(args[12], &dt))
         return NULL;
     double ae0 = ae[0], ae1 = ae[1], ae2 = ae[2], ar0 = ar[0], ar1 = ar[1], ar2 = ar[2], d, x;
     /* roll, pitch: shaped toward their targets */
@@ -291,13 +264,13 @@ static PyObject *motors(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     }
     double v[6], spin_min, spin_max, ek[4];
     for (int i = 0; i < 6; i++) {
-        if (num(args[i], &v[i]) < 0)
+        if (cps_double(args[i], &v[i]) < 0)
             return NULL;
     }
-    if (num(args[8], &spin_min) < 0 || num(args[9], &spin_max) < 0)
+    if (cps_double(args[8], &spin_min) < 0 || cps_double(args[9], &spin_max) < 0)
         return NULL;
     int expo = args[7] != Py_None;
-    if (expo && vec(args[7], 4, ek) < 0)
+    if (expo && cps_doubles(args[7], 4, 1, ek) < 0)
         return NULL;
     double out[4], t[4], m[4];
     int lim[4];

@@ -12,8 +12,7 @@
  * Python calls in the same order (so the same noise draws). tests/test_flight_stacks.py runs both on
  * flown states and compares every Estimate field's bits.
  */
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
+#include "native.h"
 #include <structmember.h>
 
 #define G0 9.80665
@@ -75,50 +74,6 @@ static int Filter_init(Filter *self, PyObject *args, PyObject *kwds)
     return 0;
 }
 
-/* float(getattr(o, name)) */
-static int attr_double(PyObject *o, PyObject *name, double *out)
-{
-    PyObject *v = PyObject_GetAttr(o, name);
-    if (v == NULL)
-        return -1;
-    *out = PyFloat_AsDouble(v);
-    Py_DECREF(v);
-    return (*out == -1.0 && PyErr_Occurred()) ? -1 : 0;
-}
-
-/* the first n items of a sequence as doubles */
-static int doubles(PyObject *seq, Py_ssize_t n, double *out)
-{
-    PyObject *f = PySequence_Fast(seq, "a sequence of floats was expected");
-    if (f == NULL)
-        return -1;
-    if (PySequence_Fast_GET_SIZE(f) < n) {
-        Py_DECREF(f);
-        PyErr_SetString(PyExc_ValueError, "too few values");
-        return -1;
-    }
-    PyObject **it = PySequence_Fast_ITEMS(f);
-    for (Py_ssize_t i = 0; i < n; i++) {
-        out[i] = PyFloat_AsDouble(it[i]);
-        if (out[i] == -1.0 && PyErr_Occurred()) {
-            Py_DECREF(f);
-            return -1;
-        }
-    }
-    Py_DECREF(f);
-    return 0;
-}
-
-static int attr_doubles(PyObject *o, PyObject *name, Py_ssize_t n, double *out)
-{
-    PyObject *v = PyObject_GetAttr(o, name);
-    if (v == NULL)
-        return -1;
-    int r = doubles(v, n, out);
-    Py_DECREF(v);
-    return r;
-}
-
 /* f(arg) as a double (the barometer's altitude) */
 static int call_double(PyObject *f, PyObject *arg, double *out)
 {
@@ -165,7 +120,7 @@ static PyObject *Filter_update(Filter *self, PyObject *state)
     double *x = self->x;
     if (!self->init) {
         double p0[3], v0[3], b;
-        if (attr_doubles(state, s_pos_ned, 3, p0) < 0 || attr_doubles(state, s_vel_ned, 3, v0) < 0)
+        if (cps_attr_doubles(state, s_pos_ned, 3, 0, p0) < 0 || cps_attr_doubles(state, s_vel_ned, 3, 0, v0) < 0)
             goto done;
         self->init = 1;
         self->t = t;
@@ -182,7 +137,7 @@ static PyObject *Filter_update(Filter *self, PyObject *state)
            an_c = x[9], ae_c = x[10], ad_c = x[11], en = x[12], ee = x[13], ed = x[14];
     if (dt > 0.0) {
         double qq[4], f[3];
-        if (doubles(q, 4, qq) < 0 || doubles(acc, 3, f) < 0)
+        if (cps_doubles(q, 4, 0, qq) < 0 || cps_doubles(acc, 3, 0, f) < 0)
             goto done;
         double w = qq[0], qx = qq[1], y = qq[2], z = qq[3], fx = f[0], fy = f[1], fz = f[2];
         double an = (1.0 - 2.0 * (y * y + z * z)) * fx + 2.0 * (qx * y - w * z) * fy + 2.0 * (qx * z + w * y) * fz;
@@ -218,7 +173,7 @@ static PyObject *Filter_update(Filter *self, PyObject *state)
         int ask = !self->gps_due;
         if (!ask) {
             double due;
-            if (attr_double(self->sensors, s_gps_due_s, &due) < 0)
+            if (cps_attr_double(self->sensors, s_gps_due_s, &due) < 0)
                 goto done;
             ask = t + 1e-9 >= due;
         }
@@ -257,9 +212,9 @@ static PyObject *Filter_update(Filter *self, PyObject *state)
                     Py_XDECREF(lon);
                     Py_XDECREF(alt);
                     double ned[3], gv[2];
-                    int bad = r == NULL || doubles(r, 3, ned) < 0;
+                    int bad = r == NULL || cps_doubles(r, 3, 0, ned) < 0;
                     Py_XDECREF(r);
-                    if (bad || attr_doubles(gps, s_vel_ned, 2, gv) < 0)
+                    if (bad || cps_attr_doubles(gps, s_vel_ned, 2, 0, gv) < 0)
                         goto done;
                     en = ned[0] - (pn + cn);
                     ee = ned[1] - (pe + ce);
