@@ -136,40 +136,31 @@ static PyObject *python_method(PyObject *sens, const char *name, PyObject *state
     return r;
 }
 
-static PyObject *baro_raw(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+/* baro_raw's (pressure, temperature, altitude) if `full`, else baro_alt_m's altitude; the Python
+ * method `name` at 30 km or above */
+static PyObject *barometer(PyObject *const *args, Py_ssize_t nargs, const char *name, int full)
 {
-    if (nargs != 2) {
-        PyErr_SetString(PyExc_TypeError, "baro_raw(sensors, state)");
-        return NULL;
-    }
-    double h, p;
+    if (nargs != 2)
+        return PyErr_Format(PyExc_TypeError, "%s(sensors, state)", name);
+    double h, p, alt;
     int r = pressure(args[0], args[1], &h, &p);
     if (r < 0)
         return NULL;
     if (r > 0)
-        return python_method(args[0], "baro_raw", args[1]);
-    double alt;
+        return python_method(args[0], name, args[1]);
     if (isa_alt(p, &alt) < 0)
         return NULL;
-    return Py_BuildValue("(ddd)", p, T0_K - LAPSE * h - 273.15, alt);
+    return full ? Py_BuildValue("(ddd)", p, T0_K - LAPSE * h - 273.15, alt) : PyFloat_FromDouble(alt);
+}
+
+static PyObject *baro_raw(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    return barometer(args, nargs, "baro_raw", 1);
 }
 
 static PyObject *baro_alt_m(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
-    if (nargs != 2) {
-        PyErr_SetString(PyExc_TypeError, "baro_alt_m(sensors, state)");
-        return NULL;
-    }
-    double h, p;
-    int r = pressure(args[0], args[1], &h, &p);
-    if (r < 0)
-        return NULL;
-    if (r > 0)
-        return python_method(args[0], "baro_alt_m", args[1]);
-    double alt;
-    if (isa_alt(p, &alt) < 0)
-        return NULL;
-    return PyFloat_FromDouble(alt);
+    return barometer(args, nargs, "baro_alt_m", 0);
 }
 
 static PyObject *mag_raw(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
