@@ -411,10 +411,16 @@ def test_stale_px4_socket_is_removed_and_a_live_one_marks_the_instance_busy(tmp_
     from harness.flying.launch import instance_ports_free
     from harness.families.runfiles import remove_stale_socket, socket_alive
 
-    inst = 497
-    path = px4_socket(inst)
-    if os.path.exists(path):
-        os.unlink(path)
+    # an instance whose ports nobody holds (Ray's workers, ending after test_ray, listen on TCP ports
+    # 10002-19999, where some of every instance's are): the socket is then the only thing that can mark it
+    for inst in range(497, 490, -1):
+        path = px4_socket(inst)
+        if os.path.exists(path):
+            os.unlink(path)
+        if instance_ports_free(inst):
+            break
+    else:
+        pytest.skip("no instance of 491-497 with its ports free")
     live = so.socket(so.AF_UNIX, so.SOCK_STREAM)
     live.bind(path)
     live.listen(1)
