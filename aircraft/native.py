@@ -7,11 +7,13 @@ for checking a result against the reference code, and for `cpsdiff bench`'s old-
 """
 from __future__ import annotations
 
+import contextlib
 import importlib
 import os
 from types import ModuleType
+from typing import Iterator
 
-__all__ = ["ENV", "enabled", "load", "use"]
+__all__ = ["ENV", "enabled", "load", "use", "python_only"]
 
 ENV = "CPSDIFF_PURE_PYTHON"
 
@@ -32,3 +34,17 @@ def load(name: str) -> ModuleType | None:
 def use(module: ModuleType | None, compiled: bool | None) -> bool:
     """Whether to run `module`'s code: it was built, and `compiled` (None: unless CPSDIFF_PURE_PYTHON=1)."""
     return module is not None and (enabled() if compiled is None else compiled)
+
+
+@contextlib.contextmanager
+def python_only(on: bool = True) -> Iterator[None]:
+    """CPSDIFF_PURE_PYTHON set to `on` for what starts inside (processes inherit it), restored after."""
+    saved = os.environ.get(ENV)
+    os.environ[ENV] = "1" if on else "0"
+    try:
+        yield
+    finally:
+        if saved is None:
+            os.environ.pop(ENV, None)
+        else:
+            os.environ[ENV] = saved

@@ -5,7 +5,7 @@
  *
  * rate_and_allocate(rate_sp, gyro_f, ang_acc, rk, rp, rd, rff, rate_int, ri, rlim, integrate, dt,
  *                   thrust, mr, mp, my, mt, sat_pos, sat_neg, out) -> (rate_int, motors)
- * 3-tuples of floats for the controller, 4-tuples for the allocation matrix columns; sat_pos, sat_neg
+ * 3 floats each for the controller, 4 for the allocation matrix columns; sat_pos, sat_neg
  * (3 bools) and out (4 floats) are the allocator's lists, written in place as allocate writes them.
  * rate_int is returned as given when `integrate` is false (the Python keeps the same tuple).
  *
@@ -16,23 +16,8 @@
  * with NaN), the same branch structure, glibc's cos / sin / acos / asin / sqrt as math's.
  * tests/test_flight_stacks.py runs both on flown and on saturating inputs and compares the bits.
  */
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
+#include "native.h"
 #include <math.h>
-
-static int vec(PyObject *t, Py_ssize_t n, double *out, const char *what)
-{
-    if (!PyTuple_Check(t) || PyTuple_GET_SIZE(t) != n) {
-        PyErr_Format(PyExc_TypeError, "rate_and_allocate: %s must be a tuple of %zd floats", what, n);
-        return -1;
-    }
-    for (Py_ssize_t i = 0; i < n; i++) {
-        out[i] = PyFloat_AsDouble(PyTuple_GET_ITEM(t, i));
-        if (out[i] == -1.0 && PyErr_Occurred())
-            return -1;
-    }
-    return 0;
-}
 
 /* Px4Allocator._gain */
 static double gain(const double *v, const double *sp, double lo, double hi)
@@ -193,11 +178,11 @@ static PyObject *rate_and_allocate(PyObject *self, PyObject *const *args, Py_ssi
         return NULL;
     }
     double sp[3], gf[3], aa[3], rk[3], rp[3], rd[3], rff[3], ri_[3], ri[3], lim[3], mr[4], mp[4], my[4], mt[4];
-    if (vec(args[0], 3, sp, "rate_sp") || vec(args[1], 3, gf, "gyro_f") || vec(args[2], 3, aa, "ang_acc")
-        || vec(args[3], 3, rk, "rk") || vec(args[4], 3, rp, "rp") || vec(args[5], 3, rd, "rd")
-        || vec(args[6], 3, rff, "rff") || vec(args[7], 3, ri_, "rate_int") || vec(args[8], 3, ri, "ri")
-        || vec(args[9], 3, lim, "rlim") || vec(args[13], 4, mr, "mr") || vec(args[14], 4, mp, "mp")
-        || vec(args[15], 4, my, "my") || vec(args[16], 4, mt, "mt"))
+    if (cps_doubles(args[0], 3, 1, sp) || cps_doubles(args[1], 3, 1, gf) || cps_doubles(args[2], 3, 1, aa)
+        || cps_doubles(args[3], 3, 1, rk) || cps_doubles(args[4], 3, 1, rp) || cps_doubles(args[5], 3, 1, rd)
+        || cps_doubles(args[6], 3, 1, rff) || cps_doubles(args[7], 3, 1, ri_) || cps_doubles(args[8], 3, 1, ri)
+        || cps_doubles(args[9], 3, 1, lim) || cps_doubles(args[13], 4, 1, mr) || cps_doubles(args[14], 4, 1, mp)
+        || cps_doubles(args[15], 4, 1, my) || cps_doubles(args[16], 4, 1, mt))
         return NULL;
     int integrate = PyObject_IsTrue(args[10]);
     if (integrate < 0)
@@ -296,8 +281,8 @@ static PyObject *attitude(PyObject *self, PyObject *const *args, Py_ssize_t narg
         return NULL;
     }
     double q[4], qd[4], kp[3], rm[3];
-    if (vec(args[0], 4, q, "q") || vec(args[1], 4, qd, "q_sp") || vec(args[3], 3, kp, "att_p")
-        || vec(args[5], 3, rm, "rate_max"))
+    if (cps_doubles(args[0], 4, 1, q) || cps_doubles(args[1], 4, 1, qd) || cps_doubles(args[3], 3, 1, kp)
+        || cps_doubles(args[5], 3, 1, rm))
         return NULL;
     double yw = PyFloat_AsDouble(args[2]), ys = PyFloat_AsDouble(args[4]);
     if (PyErr_Occurred())

@@ -121,9 +121,10 @@ class ArduCopterStack:
 
     def __init__(self, params: dict[str, float] | None = None, *, rate_hz: float = 400.0,
                  compiled: bool | None = None):
-        # the 400 Hz attitude controller and the PIDs in C where built (None: unless CPSDIFF_PURE_PYTHON=1)
-        self._c_att = _acatt.attitude if native.use(_acatt, compiled) else None
-        self._c_motors = _acatt.motors if native.use(_acatt, compiled) else None
+        # the 400 Hz attitude controller, motor output and PIDs in C where built (None: unless CPSDIFF_PURE_PYTHON=1)
+        c = native.use(_acatt, compiled)
+        self._c_att = _acatt.attitude if c else None
+        self._c_motors = _acatt.motors if c else None
         self._pid_cls = _pid.PID if native.use(_pid, compiled) else PID
         self.params: dict[str, float] = dict(DEFAULTS)
         if params:

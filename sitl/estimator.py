@@ -18,9 +18,8 @@ Usage: ``est = Estimator(home, sensors); e = est.update(vehicle_state)`` once pe
 ``est.last_gps`` is the latest GPS sample (for GPS_RAW_INT), None before the first fix.
 
 Where `make setup` built sitl/_estimator.c, the update with sensors runs there (`compiled`;
-aircraft/native.py): the
-same operations in the same order and the same sensor calls, the same Estimate bit for bit
-(tests/test_flight_stacks.py compares both).
+aircraft/native.py): the same operations in the same order and the same sensor calls, the same
+Estimate bit for bit (tests/test_flight_stacks.py compares both).
 """
 from __future__ import annotations
 

@@ -138,9 +138,10 @@ class Px4Stack:
         self.events = StackEvents()
         self.nav_ticks = 0              # runs of the position loop (see update)
         self.rate_hz = rate_hz
-        # the 400 Hz rate loop and allocation in C where built (None: unless CPSDIFF_PURE_PYTHON=1)
-        self._c_rate = _px4rate.rate_and_allocate if native.use(_px4rate, compiled) else None
-        self._c_att = _px4rate.attitude if native.use(_px4rate, compiled) else None
+        # the 400 Hz rate loop and allocation and the 200 Hz attitude loop in C where built (None: unless CPSDIFF_PURE_PYTHON=1)
+        c = native.use(_px4rate, compiled)
+        self._c_rate = _px4rate.rate_and_allocate if c else None
+        self._c_att = _px4rate.attitude if c else None
         self._pos_div = max(1, int(round(rate_hz / POS_HZ)))
         self._att_div = max(1, int(round(rate_hz / ATT_HZ)))
         self._alloc = Px4Allocator((0.1, -0.1, 0.1, -0.1), (0.1, -0.1, -0.1, 0.1), (0.05, 0.05, -0.05, -0.05))

@@ -342,3 +342,6 @@ def test_pure_python_switch_reaches_every_compiled_part(monkeypatch) -> None:
     monkeypatch.setenv(native.ENV, "1")
     assert not native.enabled() and parts() == [False] * 4
     assert Vehicle(BENCH_HOME, compiled=True).compiled == built[0]      # asked for explicitly: the C, where built
+    with native.python_only(False):                                     # the bench's switch, restored after
+        assert native.enabled() and parts() == built
+    assert not native.enabled()

@@ -45,15 +45,8 @@ def _fly_builtin(name: str, sc, pool, pure_python: bool) -> tuple[float, float, 
     mission = sc.mission("horizontal")
     with tempfile.TemporaryDirectory() as tmp:
         link = Link()
-        saved = os.environ.get(native.ENV)
-        os.environ[native.ENV] = "1" if pure_python else "0"       # the SITL process reads it at start
-        try:
+        with native.python_only(pure_python):                      # the SITL process reads it at start
             proc = launch(parse_spec(f"builtin:{name}"), pool.take(), link.address[1], 0, sc.home, None, tmp)
-        finally:
-            if saved is None:
-                os.environ.pop(native.ENV, None)
-            else:
-                os.environ[native.ENV] = saved
         try:
             gcs = GroundStation(link, sc.energy)
             gcs.connect()
@@ -211,6 +204,7 @@ def campaign() -> Iterator:
     """Evaluations per minute of a short AR campaign on the paper scenario (one worker, then the default):
     through the warm pool, with fresh processes, and (2 workers) with the C modules off."""
     from aircraft import native
+    from harness.benchmarks.links import require_flown
     from harness.benchmarks.registry import Figure
     from harness.campaigns.campaign import run_campaign
     from harness.config import load_scenario
@@ -221,22 +215,13 @@ def campaign() -> Iterator:
     for workers in (1, 2):
         kinds = ((True, "", False), (False, "_fresh", False)) + (((True, "_python", True),) if workers == 2 else ())
         for warm, kind, pure in kinds:
-            saved = os.environ.get(native.ENV)
-            os.environ[native.ENV] = "1" if pure else "0"      # the workers and their processes inherit it
-            try:
-                with tempfile.TemporaryDirectory() as tmp:
-                    t0 = time.perf_counter()
-                    summary = run_campaign(sc, "ar", iterations, 1, os.path.join(tmp, "bench.db"), workers=workers,
-                                           instance_base=150, progress=lambda p: None, warm=warm)
-                    wall = time.perf_counter() - t0
-            finally:
-                if saved is None:
-                    os.environ.pop(native.ENV, None)
-                else:
-                    os.environ[native.ENV] = saved
-            broken = {k: n for k, n in summary.status_counts.get("pair", {}).items() if k in ("died", "error")}
-            if broken:       # a rate of runs that never flew would measure nothing
-                raise RuntimeError(f"campaign bench: evaluations that did not fly: {broken}")
+            # the workers and their processes inherit the switch
+            with native.python_only(pure), tempfile.TemporaryDirectory() as tmp:
+                t0 = time.perf_counter()
+                summary = run_campaign(sc, "ar", iterations, 1, os.path.join(tmp, "bench.db"), workers=workers,
+                                       instance_base=150, progress=lambda p: None, warm=warm)
+                wall = time.perf_counter() - t0
+            require_flown(summary, "campaign bench")
             per_min = summary.evaluations / wall * 60.0
             yield Figure(f"campaign.paper_ar.workers{workers}.evaluations_per_min{kind}", per_min, "eval/min")
             yield Figure(f"campaign.paper_ar.workers{workers}.minutes_per_100{kind}", 100.0 / per_min, "min")

@@ -349,10 +349,16 @@ def _campaign_rate(scenario_file: str, specs: tuple[str, str] | None, workers: i
     summary = run_campaign(sc, "random", CAMPAIGN_EVALS, 1, db, workers=workers, instance_base=100)
     if summary.new != CAMPAIGN_EVALS:
         raise RuntimeError(f"{scenario_file}: {summary.new} of {CAMPAIGN_EVALS} evaluations flown")
-    broken = {k: n for k, n in summary.status_counts.get("pair", {}).items() if k in ("died", "error")}
-    if broken:           # a rate of runs that never flew would measure nothing
-        raise RuntimeError(f"{scenario_file}: evaluations that did not fly: {broken}")
+    require_flown(summary, scenario_file)
     return 60.0 * summary.new / summary.wall_s
+
+
+def require_flown(summary, what: str) -> None:
+    """Raise if any evaluation of a campaign summary died or errored: a rate of runs that never flew
+    would measure nothing."""
+    broken = {k: n for k, n in summary.status_counts.get("pair", {}).items() if k in ("died", "error")}
+    if broken:
+        raise RuntimeError(f"{what}: evaluations that did not fly: {broken}")
 
 
 def real_autopilots() -> Iterator["Figure"]:
