@@ -556,3 +556,13 @@ def test_the_c_pid_is_the_python_one_bit_for_bit() -> None:
             a, b = (c.update(*args, limit), py.update(*args, limit)) if i % 2 else (c.update(*args), py.update(*args))
             assert a.hex() == float(b).hex() and bits(c) == bits(py), (kw, i)
     assert pid_module.PID is PID
+
+
+@pytest.mark.parametrize("family", ["px4", "arducopter"])
+def test_bench_loop_times_a_flight_of_the_built_in(family):
+    """The `loop` bench group's flight takes off and times every step's three parts."""
+    from harness.benchmarks.loop import RATE_HZ, time_parts
+
+    phys, est, ctl, n = time_parts(family, 15.0)
+    assert n == int(15.0 * RATE_HZ)          # still flying the square at 15 s: no early stop
+    assert phys > 0.0 and est > 0.0 and ctl > 0.0

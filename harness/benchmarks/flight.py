@@ -7,6 +7,7 @@
   a shared machine's load disturbs much less than the wall figure; `..._python` the same flights
   with the C modules off (CPSDIFF_PURE_PYTHON=1, aircraft/native.py: the Python code they replace,
   the same results), flown alternately with the default, best of ROUNDS each;
+  `sitl.<name>.cpu_us_per_step` the same CPU per 400 Hz step (to set against the `loop` group's parts);
 * `pair.horizontal_wall_s`: wall time of one paired evaluation of the same mission (both processes
   started, flown, stopped), and its ratio to the paper's 2-3 minutes per iteration (150 s);
 * `pair.smoke_wall_s` / `pair.smoke_wall_s_fresh`: the smoke pair (32-41 s simulated) through a warm
@@ -25,6 +26,7 @@ from typing import Iterator
 
 PAPER_ITERATION_S = 150.0
 ROUNDS = 3
+RATE_HZ = 400.0                      # the SITL process's default step rate
 
 
 def _scenario():
@@ -85,6 +87,7 @@ def sitl() -> Iterator:
             sim, wall, cpu = best[pure]
             yield Figure(f"sitl.{name}.realtime_factor{suffix}", sim / wall, "x")
             yield Figure(f"sitl.{name}.realtime_factor_cpu{suffix}", sim / cpu, "x")
+            yield Figure(f"sitl.{name}.cpu_us_per_step{suffix}", cpu / (sim * RATE_HZ) * 1e6, "us/step")
         yield Figure(f"sitl.{name}.flight_sim_s", best[False][0], "s")
 
 

@@ -11,6 +11,7 @@ from typing import Callable, Iterable, Iterator, TextIO
 # Imported lazily so a group's heavy dependencies load only when it runs.
 GROUPS: dict[str, str] = {
     "physics": "harness.benchmarks.aircraft:physics",
+    "loop": "harness.benchmarks.loop:loop",                  # physics, estimator, control per 400 Hz step
     "sitl": "harness.benchmarks.flight:sitl",
     "pair": "harness.benchmarks.flight:pair",
     "campaign": "harness.benchmarks.flight:campaign",
