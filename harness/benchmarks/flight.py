@@ -26,7 +26,6 @@ from typing import Iterator
 
 PAPER_ITERATION_S = 150.0
 ROUNDS = 3
-RATE_HZ = 400.0                      # the SITL process's default step rate
 
 
 def _scenario():
@@ -71,6 +70,7 @@ def _fly_builtin(name: str, sc, pool, pure_python: bool) -> tuple[float, float, 
 
 def sitl() -> Iterator:
     """Real-time factor of each built-in on the horizontal mission, with the C modules and without."""
+    from sitl.process import SitlOptions
     from harness.benchmarks.registry import Figure
     from harness.flying.launch import InstancePool
 
@@ -87,7 +87,7 @@ def sitl() -> Iterator:
             sim, wall, cpu = best[pure]
             yield Figure(f"sitl.{name}.realtime_factor{suffix}", sim / wall, "x")
             yield Figure(f"sitl.{name}.realtime_factor_cpu{suffix}", sim / cpu, "x")
-            yield Figure(f"sitl.{name}.cpu_us_per_step{suffix}", cpu / (sim * RATE_HZ) * 1e6, "us/step")
+            yield Figure(f"sitl.{name}.cpu_us_per_step{suffix}", cpu / (sim * SitlOptions.rate_hz) * 1e6, "us/step")
         yield Figure(f"sitl.{name}.flight_sim_s", best[False][0], "s")
 
 

@@ -19,7 +19,9 @@ from __future__ import annotations
 import time
 from typing import Iterator
 
-RATE_HZ = 400.0                      # the SITL process's default (sitl/process.py SitlOptions.rate_hz)
+from sitl.process import SitlOptions
+
+RATE_HZ = SitlOptions.rate_hz       # the SITL process's step rate (400 Hz)
 ROUNDS = 3
 FLIGHT_S = 120.0
 TAKEOFF, WAYPOINT, RTL = 22, 16, 20
