@@ -210,15 +210,13 @@ static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_sensors",
 
 PyMODINIT_FUNC PyInit__sensors(void)
 {
-    struct { PyObject **p; const char *s; } names[] = {
+    const CpsName names[] = {
         {&s_imu, "_imu"}, {&s_baro, "_baro"}, {&s_mag, "_mag"}, {&s_i, "_i"}, {&s_len, "_len"}, {&s_buf, "_buf"},
         {&s_take, "take"}, {&s_ab, "accel_bias"}, {&s_gb, "gyro_bias"}, {&s_an, "accel_noise"},
         {&s_gn, "gyro_noise"}, {&s_bn, "baro_noise_hpa"}, {&s_mn, "mag_noise"}, {&s_field, "_mag_field"},
         {&s_accel, "accel_body"}, {&s_gyro, "gyro"}, {&s_alt, "alt_m"}, {&s_quat, "quat"},
     };
-    for (size_t k = 0; k < sizeof names / sizeof names[0]; k++) {
-        if ((*names[k].p = PyUnicode_InternFromString(names[k].s)) == NULL)
-            return NULL;
-    }
+    if (cps_intern(names, sizeof names / sizeof names[0]) < 0)
+        return NULL;
     return PyModule_Create(&module);
 }

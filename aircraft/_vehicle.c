@@ -15,7 +15,7 @@
  * side and compares every field's bits.
  */
 #define PY_SSIZE_T_CLEAN
-#include <Python.h>
+#include "native.h"
 #include <math.h>
 
 #define N_GET 26
@@ -75,10 +75,8 @@ static int Stepper_init(Stepper *self, PyObject *args, PyObject *kwds)
     }
     if (callables(esc, 4, self->esc, "esc_setters") < 0 || callables(get, N_GET, self->get, "getters") < 0)
         return -1;
-    Py_INCREF(run);
-    self->run = run;
-    Py_INCREF(cls);
-    self->state_cls = cls;
+    self->run = Py_NewRef(run);
+    self->state_cls = Py_NewRef(cls);
     return 0;
 }
 
@@ -141,9 +139,9 @@ static PyObject *Stepper_step(Stepper *self, PyObject *const *args, Py_ssize_t n
         PyObject *x = PyObject_CallNoArgs(self->get[i]);
         if (x == NULL)
             goto fail;
-        v[i] = PyFloat_AsDouble(x);
+        int bad = cps_double(x, &v[i]);
         Py_DECREF(x);
-        if (v[i] == -1.0 && PyErr_Occurred())
+        if (bad < 0)
             goto fail;
     }
     /* the order of Vehicle._build's paths */
@@ -235,16 +233,5 @@ static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_vehicle",
 
 PyMODINIT_FUNC PyInit__vehicle(void)
 {
-    if (PyType_Ready(&StepperType) < 0)
-        return NULL;
-    PyObject *m = PyModule_Create(&module);
-    if (m == NULL)
-        return NULL;
-    Py_INCREF(&StepperType);
-    if (PyModule_AddObject(m, "Stepper", (PyObject *)&StepperType) < 0) {
-        Py_DECREF(&StepperType);
-        Py_DECREF(m);
-        return NULL;
-    }
-    return m;
+    return cps_module_with_type(&module, "Stepper", &StepperType);
 }

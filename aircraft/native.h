@@ -1,7 +1,7 @@
 /* What the C modules share (aircraft/native.py loads them; setup.py builds them with this folder on
  * the include path): numbers out of Python objects, with Python's conversions (PyFloat_AsDouble: a
  * float, or anything with __float__ / __index__, as the Python code's arithmetic would take it).
- * Each returns 0, or -1 with the exception set. */
+ * Each returns 0, or -1 with the exception set; and the pieces every module's init repeats. */
 #ifndef CPSDIFF_NATIVE_H
 #define CPSDIFF_NATIVE_H
 
@@ -58,6 +58,38 @@ static inline int cps_attr_doubles(PyObject *o, PyObject *name, Py_ssize_t n, in
     int r = cps_doubles(v, n, exact, out);
     Py_DECREF(v);
     return r;
+}
+
+/* Interned attribute names for a module's init: each `*p` set from its `s`. */
+typedef struct {
+    PyObject **p;
+    const char *s;
+} CpsName;
+
+static inline int cps_intern(const CpsName *names, size_t n)
+{
+    for (size_t k = 0; k < n; k++) {
+        if ((*names[k].p = PyUnicode_InternFromString(names[k].s)) == NULL)
+            return -1;
+    }
+    return 0;
+}
+
+/* The module of `def` holding one type, as `name`: a module init's usual ending (NULL on error). */
+static inline PyObject *cps_module_with_type(PyModuleDef *def, const char *name, PyTypeObject *type)
+{
+    if (PyType_Ready(type) < 0)
+        return NULL;
+    PyObject *m = PyModule_Create(def);
+    if (m == NULL)
+        return NULL;
+    Py_INCREF(type);
+    if (PyModule_AddObject(m, name, (PyObject *)type) < 0) {
+        Py_DECREF(type);
+        Py_DECREF(m);
+        return NULL;
+    }
+    return m;
 }
 
 #endif

@@ -58,6 +58,23 @@ static double sqrt_ctl(double x, double l, double h, double w, double k, double 
     return d;
 }
 
+/* Python's min(a, b, c, d) and max(a, b, c, d): the first kept unless a later one is strictly beyond it */
+static inline double min4(double a, double b, double c, double d)
+{
+    double m = b < a ? b : a;
+    if (c < m)
+        m = c;
+    return d < m ? d : m;
+}
+
+static inline double max4(double a, double b, double c, double d)
+{
+    double m = b > a ? b : a;
+    if (c > m)
+        m = c;
+    return d > m ? d : m;
+}
+
 /* d limited to r +- dv */
 static double slew(double d, double r, double dv)
 {
@@ -179,16 +196,7 @@ static void mix(double throttle, double roll, double pitch, double yaw, double t
         tam = 1.0;
     double r = 0.5 * roll, p = 0.5 * pitch;
     double m0 = -r + p, m1 = r - p, m2 = r + p, m3 = -r - p;
-    double rp_low = m1 < m0 ? m1 : m0;
-    if (m2 < rp_low)
-        rp_low = m2;
-    if (m3 < rp_low)
-        rp_low = m3;
-    double rp_high = m1 > m0 ? m1 : m0;
-    if (m2 > rp_high)
-        rp_high = m2;
-    if (m3 > rp_high)
-        rp_high = m3;
+    double rp_low = min4(m0, m1, m2, m3), rp_high = max4(m0, m1, m2, m3);
     if (rp_high - rp_low > 1.0 || tam < -rp_low)
         lim_rp = 1;
     double best = tam > 0.5 ? 0.5 : tam;
@@ -211,16 +219,7 @@ static void mix(double throttle, double roll, double pitch, double yaw, double t
     m1 += y;
     m2 -= y;
     m3 -= y;
-    double lo = m1 < m0 ? m1 : m0;
-    if (m2 < lo)
-        lo = m2;
-    if (m3 < lo)
-        lo = m3;
-    double hi = m1 > m0 ? m1 : m0;
-    if (m2 > hi)
-        hi = m2;
-    if (m3 > hi)
-        hi = m3;
+    double lo = min4(m0, m1, m2, m3), hi = max4(m0, m1, m2, m3);
     double scale = 1.0;
     if (hi - lo > 1.0)
         scale = 1.0 / (hi - lo);

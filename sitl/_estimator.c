@@ -55,26 +55,33 @@ static int Filter_init(Filter *self, PyObject *args, PyObject *kwds)
     if (gps == NULL)
         return -1;
     self->gps = gps;
-    Py_INCREF(imu);
-    self->imu_raw = imu;
-    Py_INCREF(baro);
-    self->baro_alt = baro;
-    Py_INCREF(sens);
-    self->sensors = sens;
-    Py_INCREF(home);
-    self->home = home;
-    Py_INCREF(ned);
-    self->ned = ned;
-    Py_INCREF(cls);
-    self->estimate_cls = cls;
-    Py_INCREF(Py_None);
-    self->last_gps = Py_None;
+    self->imu_raw = Py_NewRef(imu);
+    self->baro_alt = Py_NewRef(baro);
+    self->sensors = Py_NewRef(sens);
+    self->home = Py_NewRef(home);
+    self->ned = Py_NewRef(ned);
+    self->estimate_cls = Py_NewRef(cls);
+    self->last_gps = Py_NewRef(Py_None);
     self->gps_due = gps_due;
     self->gdt = -1.0;
     return 0;
 }
 
 /* f(arg) as a double (the barometer's altitude) */
+/* One axis of the predict step, in estimator.py's order: the GPS (or baro) error e feeds the
+ * acceleration correction ac, the velocity v and the position correction c (gains k1..k3), then
+ * position and velocity integrate the corrected acceleration acc + ac over dt (hdt2 = dt^2 / 2). */
+static inline void predict(double *p, double *v, double *c, double *ac, double e, double k1, double k2, double k3,
+                           double acc, double dt, double hdt2)
+{
+    *ac += e * k3;
+    *v += e * k2;
+    *c += e * k1;
+    double a = acc + *ac;
+    *p += *v * dt + a * hdt2;
+    *v += a * dt;
+}
+
 static int call_double(PyObject *f, PyObject *arg, double *out)
 {
     PyObject *v = PyObject_CallOneArg(f, arg);
@@ -107,15 +114,13 @@ static PyObject *Filter_update(Filter *self, PyObject *state)
         PyErr_SetString(PyExc_TypeError, "imu_raw must return (accel_body, gyro)");
         goto done;
     }
-    acc = PyTuple_GET_ITEM(imu, 0);
-    gyro = PyTuple_GET_ITEM(imu, 1);
-    Py_INCREF(acc);
-    Py_INCREF(gyro);
+    acc = Py_NewRef(PyTuple_GET_ITEM(imu, 0));
+    gyro = Py_NewRef(PyTuple_GET_ITEM(imu, 1));
     tobj = PyObject_GetAttr(state, s_time);
     if (tobj == NULL)
         goto done;
-    double t = PyFloat_AsDouble(tobj);
-    if (t == -1.0 && PyErr_Occurred())
+    double t;
+    if (cps_double(tobj, &t) < 0)
         goto done;
     double *x = self->x;
     if (!self->init) {
@@ -150,25 +155,10 @@ static PyObject *Filter_update(Filter *self, PyObject *state)
                 self->g[i] = self->k[i] * dt;
         }
         double g1 = self->g[0], g2 = self->g[1], g3 = self->g[2], h1 = self->g[3], h2 = self->g[4], h3 = self->g[5];
-        double hdt2 = 0.5 * dt * dt, a;
-        an_c += en * g3;
-        vn += en * g2;
-        cn += en * g1;
-        a = an + an_c;
-        pn += vn * dt + a * hdt2;
-        vn += a * dt;
-        ae_c += ee * g3;
-        ve += ee * g2;
-        ce += ee * g1;
-        a = ae + ae_c;
-        pe += ve * dt + a * hdt2;
-        ve += a * dt;
-        ad_c += ed * h3;
-        vd += ed * h2;
-        cd += ed * h1;
-        a = ad + ad_c;
-        pd += vd * dt + a * hdt2;
-        vd += a * dt;
+        double hdt2 = 0.5 * dt * dt;
+        predict(&pn, &vn, &cn, &an_c, en, g1, g2, g3, an, dt, hdt2);
+        predict(&pe, &ve, &ce, &ae_c, ee, g1, g2, g3, ae, dt, hdt2);
+        predict(&pd, &vd, &cd, &ad_c, ed, h1, h2, h3, ad, dt, hdt2);
         double gve0 = self->gve[0], gve1 = self->gve[1];
         int ask = !self->gps_due;
         if (!ask) {
@@ -290,29 +280,12 @@ static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_estimator",
 
 PyMODINIT_FUNC PyInit__estimator(void)
 {
-    s_gps_due_s = PyUnicode_InternFromString("gps_due_s");
-    s_fix_type = PyUnicode_InternFromString("fix_type");
-    s_lat = PyUnicode_InternFromString("lat_deg");
-    s_lon = PyUnicode_InternFromString("lon_deg");
-    s_alt = PyUnicode_InternFromString("alt_m");
-    s_vel_ned = PyUnicode_InternFromString("vel_ned");
-    s_time = PyUnicode_InternFromString("time_s");
-    s_quat = PyUnicode_InternFromString("quat");
-    s_euler = PyUnicode_InternFromString("euler");
-    s_pos_ned = PyUnicode_InternFromString("pos_ned");
-    if (!s_gps_due_s || !s_fix_type || !s_lat || !s_lon || !s_alt || !s_vel_ned || !s_time || !s_quat || !s_euler
-        || !s_pos_ned)
+    const CpsName names[] = {
+        {&s_gps_due_s, "gps_due_s"}, {&s_fix_type, "fix_type"}, {&s_lat, "lat_deg"}, {&s_lon, "lon_deg"},
+        {&s_alt, "alt_m"}, {&s_vel_ned, "vel_ned"}, {&s_time, "time_s"}, {&s_quat, "quat"},
+        {&s_euler, "euler"}, {&s_pos_ned, "pos_ned"},
+    };
+    if (cps_intern(names, sizeof names / sizeof names[0]) < 0)
         return NULL;
-    if (PyType_Ready(&FilterType) < 0)
-        return NULL;
-    PyObject *m = PyModule_Create(&module);
-    if (m == NULL)
-        return NULL;
-    Py_INCREF(&FilterType);
-    if (PyModule_AddObject(m, "Filter", (PyObject *)&FilterType) < 0) {
-        Py_DECREF(&FilterType);
-        Py_DECREF(m);
-        return NULL;
-    }
-    return m;
+    return cps_module_with_type(&module, "Filter", &FilterType);
 }

@@ -16,7 +16,7 @@
  * with '%.9g' on random and edge-case float32 values.
  */
 #define PY_SSIZE_T_CLEAN
-#include <Python.h>
+#include "native.h"
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
@@ -370,8 +370,8 @@ static PyObject *servo(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 /* format9(x) -> bytes | None: fmt9's text, for the tests to hold against '%.9g' % x. */
 static PyObject *format9(PyObject *self, PyObject *x)
 {
-    double v = PyFloat_AsDouble(x);
-    if (v == -1.0 && PyErr_Occurred())
+    double v;
+    if (cps_double(x, &v) < 0)
         return NULL;
     char b[32];
     int n = fmt9(v, b);
@@ -400,15 +400,11 @@ PyMODINIT_FUNC PyInit__json32(void)
 {
     for (int k = 0; k < 32; k++)
         POW10[k] = pow10_u128(k);
-    k_time = PyUnicode_InternFromString("time_s");
-    k_gyro = PyUnicode_InternFromString("gyro");
-    k_accel = PyUnicode_InternFromString("accel_body");
-    k_pos = PyUnicode_InternFromString("pos_ned");
-    k_quat = PyUnicode_InternFromString("quat");
-    k_vel = PyUnicode_InternFromString("vel_ned");
-    k_wind = PyUnicode_InternFromString("wind_ned");
-    k_ground = PyUnicode_InternFromString("on_ground");
-    if (!k_time || !k_gyro || !k_accel || !k_pos || !k_quat || !k_vel || !k_wind || !k_ground)
+    const CpsName names[] = {
+        {&k_time, "time_s"}, {&k_gyro, "gyro"}, {&k_accel, "accel_body"}, {&k_pos, "pos_ned"},
+        {&k_quat, "quat"}, {&k_vel, "vel_ned"}, {&k_wind, "wind_ned"}, {&k_ground, "on_ground"},
+    };
+    if (cps_intern(names, sizeof names / sizeof names[0]) < 0)
         return NULL;
     return PyModule_Create(&module);
 }

@@ -11,7 +11,7 @@
  * runs both on the same inputs and compares every attribute's bits.
  */
 #define PY_SSIZE_T_CLEAN
-#include <Python.h>
+#include "native.h"
 #include <structmember.h>
 
 static const double TAU = 6.283185307179586;   /* 2.0 * math.pi */
@@ -65,8 +65,7 @@ static PyObject *Pid_reset(Pid *self, PyObject *const *args, Py_ssize_t nargs)
         return NULL;
     }
     if (nargs == 1) {
-        integ = PyFloat_AsDouble(args[0]);
-        if (integ == -1.0 && PyErr_Occurred())
+        if (cps_double(args[0], &integ) < 0)
             return NULL;
     }
     do_reset(self, integ);
@@ -89,9 +88,8 @@ static PyObject *Pid_update(Pid *self, PyObject *const *args, Py_ssize_t nargs)
         PyErr_SetString(PyExc_TypeError, "update(target, measurement, dt, limit=False)");
         return NULL;
     }
-    double target = PyFloat_AsDouble(args[0]), measurement = PyFloat_AsDouble(args[1]);
-    double dt = PyFloat_AsDouble(args[2]);
-    if (PyErr_Occurred())
+    double target, measurement, dt;
+    if (cps_double(args[0], &target) < 0 || cps_double(args[1], &measurement) < 0 || cps_double(args[2], &dt) < 0)
         return NULL;
     int limit = 0;
     if (nargs == 4 && (limit = PyObject_IsTrue(args[3])) < 0)
@@ -176,16 +174,5 @@ static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_pid", "The PID buil
 
 PyMODINIT_FUNC PyInit__pid(void)
 {
-    if (PyType_Ready(&PidType) < 0)
-        return NULL;
-    PyObject *m = PyModule_Create(&module);
-    if (m == NULL)
-        return NULL;
-    Py_INCREF(&PidType);
-    if (PyModule_AddObject(m, "PID", (PyObject *)&PidType) < 0) {
-        Py_DECREF(&PidType);
-        Py_DECREF(m);
-        return NULL;
-    }
-    return m;
+    return cps_module_with_type(&module, "PID", &PidType);
 }
