@@ -9,7 +9,10 @@ STAMP  := $(VENV)/.setup-stamp
 
 setup: $(STAMP)
 
-$(STAMP): pyproject.toml setup.py aircraft/links/_json32.c aircraft/_vehicle.c sitl/_estimator.c sitl/_px4rate.c sitl/_acatt.c sitl/control/_pid.c aircraft/_sensors.c aircraft/native.h
+# the C modules setup.py builds (and the header they share): a change to one rebuilds them
+NATIVE := $(wildcard aircraft/*.c aircraft/links/*.c sitl/*.c sitl/control/*.c) aircraft/native.h
+
+$(STAMP): pyproject.toml setup.py $(NATIVE)
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev,ray]'
