@@ -64,8 +64,7 @@ static int draws(PyObject *nz, Py_ssize_t n, int always_take, double *out)
         return -1;
     }
     for (Py_ssize_t k = 0; k < n; k++) {
-        out[k] = PyFloat_AsDouble(PyList_GET_ITEM(buf, i + k));
-        if (out[k] == -1.0 && PyErr_Occurred()) {
+        if (cps_double(PyList_GET_ITEM(buf, i + k), &out[k]) < 0) {
             Py_DECREF(buf);
             return -1;
         }

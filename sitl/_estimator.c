@@ -87,9 +87,9 @@ static int call_double(PyObject *f, PyObject *arg, double *out)
     PyObject *v = PyObject_CallOneArg(f, arg);
     if (v == NULL)
         return -1;
-    *out = PyFloat_AsDouble(v);
+    int r = cps_double(v, out);
     Py_DECREF(v);
-    return (*out == -1.0 && PyErr_Occurred()) ? -1 : 0;
+    return r;
 }
 
 static PyObject *triple(double a, double b, double c)

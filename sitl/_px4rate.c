@@ -187,8 +187,8 @@ static PyObject *rate_and_allocate(PyObject *self, PyObject *const *args, Py_ssi
     int integrate = PyObject_IsTrue(args[10]);
     if (integrate < 0)
         return NULL;
-    double dt = PyFloat_AsDouble(args[11]), thrust = PyFloat_AsDouble(args[12]);
-    if (PyErr_Occurred())
+    double dt, thrust;
+    if (cps_double(args[11], &dt) < 0 || cps_double(args[12], &thrust) < 0)
         return NULL;
     PyObject *sat_pos_l = args[17], *sat_neg_l = args[18], *out_l = args[19];
     int sat_p[3], sat_n[3];
@@ -219,8 +219,7 @@ static PyObject *rate_and_allocate(PyObject *self, PyObject *const *args, Py_ssi
     }
     double out[4];
     for (int i = 0; i < 4; i++) {
-        out[i] = PyFloat_AsDouble(PyList_GET_ITEM(out_l, i));
-        if (out[i] == -1.0 && PyErr_Occurred()) {
+        if (cps_double(PyList_GET_ITEM(out_l, i), &out[i]) < 0) {
             Py_DECREF(rate_int);
             return NULL;
         }
@@ -284,8 +283,8 @@ static PyObject *attitude(PyObject *self, PyObject *const *args, Py_ssize_t narg
     if (cps_doubles(args[0], 4, 1, q) || cps_doubles(args[1], 4, 1, qd) || cps_doubles(args[3], 3, 1, kp)
         || cps_doubles(args[5], 3, 1, rm))
         return NULL;
-    double yw = PyFloat_AsDouble(args[2]), ys = PyFloat_AsDouble(args[4]);
-    if (PyErr_Occurred())
+    double yw, ys;
+    if (cps_double(args[2], &yw) < 0 || cps_double(args[4], &ys) < 0)
         return NULL;
     double qw = q[0], qx = q[1], qy = q[2], qz = q[3], dw = qd[0], dx = qd[1], dy = qd[2], dz = qd[3];
     double qr[4], red[4];
