@@ -313,8 +313,12 @@ def test_arducopter_command_line(tmp_path):
     assert cmd[cmd.index("--serial0") + 1] == "udpclient:127.0.0.1:45678"
     assert cmd[cmd.index("--rate") + 1] == "1200" and arducopter_rate(spec) == 1200.0
     defaults = cmd[cmd.index("--defaults") + 1].split(",")
-    assert defaults == [str(ARDUCOPTER_PARAMS), str(user), str(work / "overrides.parm")]
-    overrides = (work / "overrides.parm").read_text()
+    # the run's folder holds every file it was given, in --defaults order (later ones win)
+    assert defaults == [str(work / "defaults-1-frame.parm"), str(work / "defaults-2-params.parm"),
+                        str(work / "defaults-3-overrides.parm")]
+    assert (work / "defaults-1-frame.parm").read_text() == ARDUCOPTER_PARAMS.read_text()
+    assert (work / "defaults-2-params.parm").read_text() == user.read_text()
+    overrides = (work / "defaults-3-overrides.parm").read_text()
     assert "WPNAV_ACCEL 250.0" in overrides and "SIM_RATE_HZ 1200.0" in overrides
     text = ARDUCOPTER_PARAMS.read_text()
     for line in ("FRAME_CLASS 1", "FRAME_TYPE 1", "SIM_RATE_HZ 800", "MOT_PWM_MIN 1000", "MOT_PWM_MAX 2000"):
@@ -539,9 +543,9 @@ def test_native_logs_option_reaches_both_launchers(tmp_path):
         work.mkdir()
         defaults = arducopter_command(spec, 7, 45678, SMOKE.home, str(work), native_logs=native)
         defaults = defaults[defaults.index("--defaults") + 1].split(",")
-        assert (str(work / "nolog.parm") in defaults) is not native
+        assert (str(work / "defaults-2-nolog.parm") in defaults) is not native
         if not native:
-            assert "LOG_BACKEND_TYPE 0" in (work / "nolog.parm").read_text()
+            assert "LOG_BACKEND_TYPE 0" in (work / "defaults-2-nolog.parm").read_text()
     build = tmp_path / "px4_sitl_default"
     _fake_exe(build / "bin" / "px4")
     (build / "etc" / "init.d-posix" / "airframes").mkdir(parents=True)

@@ -35,6 +35,7 @@ from harness.analysis.data import DEFAULT_AT, DPI, FIGURES, TheFinding, colours,
 from harness.analysis.figures import fig_best_so_far, fig_boxplot, fig_pwm_battery, fig_status, fig_trajectories
 from harness.analysis.tables import ITEM_HEADER, ITEM_RIGHT, SummaryRow, mission_rows, pct, pct_value, summary, summary_table, text_table, wind_text
 from harness.analysis.writers import Doc, safe_name
+from harness.paths import absolute
 
 
 @dataclass
@@ -293,8 +294,8 @@ def _at_list(text: str) -> list[int]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("db", nargs="+", help="results stores (SQLite) written by cpsdiff search")
-    p.add_argument("--out", required=True, help="folder for the figures, report.md / report.html and mission files")
+    p.add_argument("db", nargs="+", type=absolute, help="results stores (SQLite) written by cpsdiff search")
+    p.add_argument("--out", required=True, type=absolute, help="folder for the figures, report.md / report.html and mission files")
     p.add_argument("--at", type=_at_list, default=list(DEFAULT_AT), metavar="N,N",
                    help="iterations of the summary table (default 30,100; those the campaigns reached)")
     p.add_argument("--dpi", type=int, default=DPI, help=f"figure resolution (default {DPI})")

@@ -38,6 +38,7 @@ from harness.codec import input_to_dict
 from harness.errors import InputError
 from harness.campaigns.lock import CampaignLock
 from harness.model import Evaluation, Input, RunResult, Status, pair_status
+from harness.paths import absolute
 
 FORMAT = 1   # version of the campaign params layout below
 
@@ -420,11 +421,11 @@ def _status_counts(store, campaign_id: int) -> dict[str, dict[str, int]]:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from harness.campaigns import search
 
-    p.add_argument("--scenario", required=True, help="scenario YAML with a `space` section (e.g. scenarios/paper.yaml)")
+    p.add_argument("--scenario", required=True, type=absolute, help="scenario YAML with a `space` section (e.g. scenarios/paper.yaml)")
     p.add_argument("--algorithm", help=f"search algorithm: {', '.join(search.names())} (default: the scenario's)")
     p.add_argument("--iterations", type=int, help="evaluations (paired runs) in the campaign (default: the scenario's)")
     p.add_argument("--seed", type=int, help="search seed (default: the scenario's)")
-    p.add_argument("--db", help="results store (SQLite); default results/<scenario>-<algorithm>.db")
+    p.add_argument("--db", type=absolute, help="results store (SQLite); default results/<scenario>-<algorithm>.db")
     p.add_argument("--workers", type=int, help="paired runs in parallel (default: the scenario's search.workers, "
                                                "or half the cores)")
     p.add_argument("--a", dest="spec_a", help="controller A SPEC instead of the scenario's (stored with the campaign)")
@@ -610,7 +611,7 @@ def cli_main(args: argparse.Namespace) -> int:
     per_worker = getattr(args, "instances_per_worker", None)
     if per_worker is not None and per_worker < 2:
         raise InputError(f"--instances-per-worker: must be at least 2 (a paired run flies two), got {per_worker}")
-    db = args.db or os.path.join("results", f"{scenario.name or 'scenario'}-{algorithm}.db")
+    db = args.db or absolute(os.path.join("results", f"{scenario.name or 'scenario'}-{algorithm}.db"))
     if why := store_path_problem(db):           # before anything is created or started
         raise InputError(f"--db {db}: {why}")
     params = parse_params(args.param)

@@ -32,6 +32,7 @@ from typing import Any, Callable
 
 from harness.errors import InputError
 from harness.model import pair_status
+from harness.paths import absolute
 
 MINIMIZE_ALGORITHM = "minimize"     # campaigns written by harness/campaigns/minimize.py: nothing to confirm
 
@@ -292,7 +293,7 @@ def _stderr(msg: str) -> None:
 
 # -- the command line ----------------------------------------------------------------------------
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("db", help="results store (SQLite) written by cpsdiff search")
+    p.add_argument("db", type=absolute, help="results store (SQLite) written by cpsdiff search")
     p.add_argument("--campaign", help="campaign name or id (default: every search campaign in the store)")
     p.add_argument("--top-k", type=int, help="how many of the best evaluations (default: the scenario's "
                                              "search.confirm.top_k, 3)")

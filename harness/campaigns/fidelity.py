@@ -48,6 +48,7 @@ from harness.errors import InputError
 from harness.model import Evaluation, Input, RunResult, Status
 from harness.campaigns.phases import PHASES, RunPhases
 from harness.campaigns.stats import ErrorSummary, mean_std, median, spearman
+from harness.paths import absolute
 
 ITEM_FLOOR_MAH = 1.0          # a mission item whose real segment drew less is left out of the per-item error
 INSTANCES_PER_WORKER = 10     # SITL instances per worker: worker w flies with instance_base + 10 w ...
@@ -649,16 +650,16 @@ def _pct(x: float | None) -> str:
 
 # -- the command line ----------------------------------------------------------------------------
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scenario", help="scenario YAML: its controllers are the built-in pair, its missions and "
+    p.add_argument("--scenario", type=absolute, help="scenario YAML: its controllers are the built-in pair, its missions and "
                                       "space the inputs (optional with --from-db: the campaign's scenario)")
     p.add_argument("--mission", action="append", metavar="NAME",
                    help="a named mission of the scenario (repeatable; default: every one of them)")
     p.add_argument("--sample", type=int, default=0, metavar="N",
                    help="N inputs drawn from the input space (the first N of a random campaign with --seed)")
     p.add_argument("--seed", type=int, help="seed of --sample (default: the space scenario's search seed)")
-    p.add_argument("--space", metavar="FILE", help="draw --sample from this scenario's space and fly them with its "
+    p.add_argument("--space", metavar="FILE", type=absolute, help="draw --sample from this scenario's space and fly them with its "
                                                    "home, budgets and fence (default: --scenario's)")
-    p.add_argument("--from-db", metavar="DB", help="also fly the evaluations of a campaign database")
+    p.add_argument("--from-db", metavar="DB", type=absolute, help="also fly the evaluations of a campaign database")
     p.add_argument("--campaign", help="with --from-db: campaign name or id (default: every search campaign)")
     p.add_argument("--real-a", required=True, metavar="SPEC", help="the real counterpart of controller A "
                                                                    "(e.g. arducopter:PATH)")
@@ -667,7 +668,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--repeats", type=int, default=DEFAULT_REPEATS,
                    help=f"flights of each input on the real pair (default {DEFAULT_REPEATS}); the built-ins fly once")
     p.add_argument("--workers", type=int, help="paired runs in parallel (default: half the cores)")
-    p.add_argument("--db", help="results store (default results/<scenario>-fidelity.db)")
+    p.add_argument("--db", type=absolute, help="results store (default results/<scenario>-fidelity.db)")
     p.add_argument("--name", help="study name (default <scenario>-fidelity)")
     p.add_argument("--resume", action="store_true", help="continue the study: fly only what is not stored")
     p.add_argument("--instance-base", type=int, default=0,
@@ -713,7 +714,7 @@ def cli_main(args: argparse.Namespace) -> int:
         raise InputError(f"--instance-base: must be 0 or more, got {args.instance_base}")
     scenario, inputs = collect_inputs(args)
     workers = auto_workers(scenario) if args.workers is None else args.workers
-    db = args.db or str(Path("results") / f"{scenario.name or 'scenario'}-fidelity.db")
+    db = args.db or absolute(str(Path("results") / f"{scenario.name or 'scenario'}-fidelity.db"))
     params = {"missions": args.mission, "sample": args.sample, "seed": args.seed, "space": args.space,
               "from_db": args.from_db, "campaign": args.campaign, "repeats": args.repeats}
     try:

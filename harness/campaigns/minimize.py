@@ -34,6 +34,7 @@ from typing import Any, Callable, Sequence
 
 from harness.errors import InputError
 from harness.model import Command, Evaluation, Home, Input, Mission, MissionItem
+from harness.paths import absolute
 
 
 # -- ddmin ---------------------------------------------------------------------------------------
@@ -360,13 +361,13 @@ def format_result(r: MinimizeResult) -> str:
 
 # -- the command line ----------------------------------------------------------------------------
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("db", help="results store (SQLite) written by cpsdiff search")
+    p.add_argument("db", type=absolute, help="results store (SQLite) written by cpsdiff search")
     p.add_argument("--evaluation", required=True, metavar="ID",
                    help="the evaluation to minimise: CAMPAIGN:IDX (campaign id or name), IDX with --campaign "
                         "or when the store holds one campaign, or CAMPAIGN:best")
     p.add_argument("--campaign", help="campaign name or id for a bare IDX")
     p.add_argument("--share", type=float, default=0.9, help="share of the Diff to keep, in (0, 1] (default 0.9)")
-    p.add_argument("--out", help="folder for the .waypoints / .plan files (default <db>.runs/<new campaign id>/)")
+    p.add_argument("--out", type=absolute, help="folder for the .waypoints / .plan files (default <db>.runs/<new campaign id>/)")
     p.add_argument("--instance-base", type=int, default=0, help="first SITL instance number (ports)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
 

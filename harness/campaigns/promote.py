@@ -30,6 +30,7 @@ from typing import Any, Callable
 
 from harness.errors import InputError
 from harness.campaigns.stats import mean_std
+from harness.paths import absolute
 
 INSTANCES_PER_WORKER = 10     # worker w flies with instance_base + 10 w ...
 
@@ -272,7 +273,7 @@ def after_search(summary, settings: tuple[str, str, int, int], *, workers: int =
 
 # -- the command line ----------------------------------------------------------------------------
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("db", help="results store (SQLite) written by cpsdiff search")
+    p.add_argument("db", type=absolute, help="results store (SQLite) written by cpsdiff search")
     p.add_argument("--campaign", help="campaign name or id (default: every search campaign in the store)")
     p.add_argument("--a", dest="spec_a", metavar="SPEC", help="controller A of the pair to promote to "
                                                               "(default: the scenario's search.promote.a)")

@@ -11,7 +11,6 @@ from typing import Sequence
 
 from harness.errors import InputError
 from harness.families.base import PARAMS_DIR, ControllerSpec, Family, Starter, bridge_command, is_elf_executable
-from harness.families.runfiles import fresh_dir
 from harness.families.dialect import MAV_AUTOPILOT_ARDUPILOTMEGA, Dialect
 
 ARDUCOPTER_PARAMS = PARAMS_DIR / "arducopter-iris.parm"
@@ -80,31 +79,37 @@ def arducopter_command(spec: ControllerSpec, instance: int, gcs_port: int, home,
                        speedup: float = 0.0, native_logs: bool = True) -> list[str]:
     """`arducopter` for lockstep against the bridge: JSON model, instance ports, clean EEPROM, UDP to the GCS.
 
-    Writes the run's override file (the SPEC's ?NAME=value) into `workdir`. --defaults reads the
-    files left to right, later ones winning: cpsdiff's frame parameters, the SPEC's params=FILE,
-    the overrides.
+    Writes the run's parameter files into `workdir` (an absolute path without commas: ArduPilot splits
+    --defaults at them) and names them there: cpsdiff's frame parameters, no DataFlash log unless
+    native logs are kept, the SPEC's params=FILE, the ?NAME=value overrides. --defaults reads them
+    left to right, later ones winning; the run's folder keeps what it was given.
     """
-    defaults = [str(ARDUCOPTER_PARAMS)]
+    files = [("frame.parm", _text(ARDUCOPTER_PARAMS))]
     if not native_logs:                # no DataFlash log (a user's params=FILE may still ask for one)
-        quiet = os.path.join(workdir, "nolog.parm")
-        with open(quiet, "w") as f:
-            f.write("# cpsdiff: no DataFlash log for this run (native_logs off)\nLOG_BACKEND_TYPE 0\n")
-        defaults.append(quiet)
+        files.append(("nolog.parm", "# cpsdiff: no DataFlash log for this run (native_logs off)\nLOG_BACKEND_TYPE 0\n"))
     user = spec.option("params")
     if user:
-        defaults.append(user)
+        files.append(("params.parm", _text(user)))
     if spec.params:
-        path = os.path.join(workdir, "overrides.parm")
+        files.append(("overrides.parm", "# ?NAME=value overrides of the controller SPEC\n"
+                      + "".join(f"{name} {value!r}\n" for name, value in spec.params)))
+    defaults = []
+    for n, (name, text) in enumerate(files, 1):
+        path = os.path.join(workdir, f"defaults-{n}-{name}")
         with open(path, "w") as f:
-            f.write("# ?NAME=value overrides of the controller SPEC\n")
-            for name, value in spec.params:
-                f.write(f"{name} {value!r}\n")
+            f.write(text)
         defaults.append(path)
     pace = speedup if speedup > 0 else float(spec.option("speedup", str(ARDUCOPTER_SPEEDUP)))
     return [spec.target, "--model", "JSON:127.0.0.1", "--instance", str(instance), "--rate", f"{arducopter_rate(spec):g}",
             "--home", f"{home.lat_deg!r},{home.lon_deg!r},{home.alt_m!r},0",
             "--defaults", ",".join(defaults), "--serial0", f"udpclient:127.0.0.1:{gcs_port}",
             "--speedup", repr(pace), "--wipe"]
+
+
+def _text(path) -> str:
+    """A parameter file's text (checked readable when the SPEC was parsed)."""
+    with open(path, encoding="utf-8", errors="replace") as f:
+        return f.read()
 
 
 def pipelined(spec: ControllerSpec) -> bool:
@@ -150,7 +155,7 @@ class ArduCopter(Family):
             # SITL keeps -I in a uint8: instance 300 would use the ports of instance 44
             raise InputError(f"{spec.label}: ArduCopter SITL instances are 0..{ARDUCOPTER_MAX_INSTANCE}, "
                              f"got {instance} (use an InstancePool below 256)")
-        workdir = fresh_dir(os.path.join(run.log_dir, "arducopter"))
+        workdir = run.work_dir("arducopter")
         run.started(run.start(bridge_command("ardupilot-json", instance, run.home, run.wind,
                                              rate_hz=arducopter_rate(spec), seed=run.seed, pipeline=pipelined(spec),
                                              gate=run.gate, json_numbers="float32",

@@ -75,8 +75,8 @@ class ControllerSpec:
 class Starter:
     """What a family's launch gets from the launcher: the run's set-up and how to start and record processes.
 
-    `start` may fork from the warm pool (harness/flying/warm.py) when `env` is None; `start_fresh`
-    always starts a new process. `started(proc, name, autopilot)` records it in the Launched (the
+    `log_dir` is absolute. `start` may fork from the warm pool (harness/flying/warm.py) when `env` is
+    None; `start_fresh` always starts a new process. `started(proc, name, autopilot)` records it in the Launched (the
     autopilot first, so it is signalled first when the run ends).
     """
 
@@ -93,6 +93,17 @@ class Starter:
     launched: object                      # harness.flying.processes.Launched
     start: Callable[..., subprocess.Popen]
     start_fresh: Callable[..., subprocess.Popen]
+
+    def work_dir(self, name: str) -> str:
+        """A fresh working folder `log_dir/name` for the autopilot, by a path its start-up takes as is (no
+        space, comma or non-ASCII letter: else made in the temporary folder and moved back when the run
+        ends; harness/families/runfiles.py: work_dir)."""
+        from harness.families.runfiles import work_dir
+        place = os.path.join(self.log_dir, name)
+        path, tmp = work_dir(place)
+        if tmp is not None:
+            self.launched.moved.append((tmp, place))
+        return path
 
     def started(self, proc: subprocess.Popen, name: str, autopilot: bool) -> None:
         """Record a started process (the autopilot goes first in the stop order)."""

@@ -308,7 +308,7 @@ class Px4(Family):
     def launch(self, run: Starter) -> None:
         """The px4-hil bridge (which removes PX4's socket at exit), then `px4` on a fresh rootfs and etc/."""
         spec, instance = run.spec, run.instance
-        workdir = fresh_dir(os.path.join(run.log_dir, "px4"))
+        workdir = run.work_dir("px4")
         rate = float(spec.option("rate", str(PX4_RATE_HZ)))
         sock = px4_socket(instance)
         remove_stale_socket(sock)              # a SIGKILLed PX4 of an earlier run leaves it behind

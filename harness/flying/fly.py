@@ -11,20 +11,21 @@ from typing import Callable
 
 from harness.errors import InputError
 from harness.model import Evaluation, Gust, Input, Mission, Status, Wind
+from harness.paths import absolute
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scenario", required=True, help="scenario YAML (home, controllers, energy, budgets, missions)")
+    p.add_argument("--scenario", required=True, type=absolute, help="scenario YAML (home, controllers, energy, budgets, missions)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--mission", help="name of a mission in the scenario")
-    g.add_argument("--mission-file", help="a .waypoints (QGC WPL 110) or .plan (QGroundControl) file")
+    g.add_argument("--mission-file", type=absolute, help="a .waypoints (QGC WPL 110) or .plan (QGroundControl) file")
     p.add_argument("--a", dest="spec_a", help="controller A SPEC (default: the scenario's)")
     p.add_argument("--b", dest="spec_b", help="controller B SPEC (default: the scenario's)")
     p.add_argument("--wind", help="DIR,SPEED: wind blowing from DIR degrees at SPEED m/s")
     p.add_argument("--gust", help="DIR,SPEED,DURATION,START: a 1-cos gust")
     p.add_argument("--seed", type=int, help="sensor-noise seed (default: the scenario's)")
     p.add_argument("--speedup", type=float, default=0.0, help="pace the autopilots at X times real time")
-    p.add_argument("--out", help="log folder (default runs/fly-<time>)")
+    p.add_argument("--out", type=absolute, help="log folder (default runs/fly-<time>)")
     p.add_argument("--repeats", type=int, default=1, metavar="R",
                    help="fly the same input R times (folders OUT/1..R) and report each figure's mean and spread: "
                         "a real autopilot is not bit-reproducible")
@@ -105,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
     inp, name = resolve_input(args, scenario)
     spec_a = parse_spec(args.spec_a or scenario.controllers.a, "--a" if args.spec_a else f"{scenario.source}: controllers.a")
     spec_b = parse_spec(args.spec_b or scenario.controllers.b, "--b" if args.spec_b else f"{scenario.source}: controllers.b")
-    out = args.out or os.path.join("runs", time.strftime("fly-%Y%m%d-%H%M%S"))
+    out = args.out or absolute(os.path.join("runs", time.strftime("fly-%Y%m%d-%H%M%S")))
     repeats = int(getattr(args, "repeats", 1) or 1)
     if repeats < 1:
         raise InputError(f"--repeats: must be at least 1, got {repeats}")

@@ -170,6 +170,7 @@ def launch(spec: ControllerSpec, instance: int, gcs_port: int, seed: int, home: 
     forks the built-in SITL and bridge processes from its warm server instead of starting fresh
     interpreters; real binaries always start fresh.
     """
+    log_dir = os.path.abspath(log_dir)      # the autopilots run in folders of their own: no relative path reaches them
     lock = lock_instance(instance, wait_s=PROBE_WAIT_S)
     if lock is None:
         raise InstanceBusy(f"SITL instance {instance} is held by another run on this machine")

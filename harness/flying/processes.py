@@ -13,7 +13,7 @@ import subprocess
 import time
 from dataclasses import dataclass, field
 
-from harness.families.runfiles import remove_stale_socket
+from harness.families.runfiles import move_back, remove_stale_socket
 from harness.station.clock import WallClock
 from sitl.parent_death import die_with_parent
 
@@ -24,7 +24,9 @@ class Launched:
 
     `clock` is the ground station's end of the bridge's clock gate (harness/station/clock.py) when there
     is a bridge, else a wall clock; `events` PX4's event metadata (to read its refusals); `stale`
-    the files an abruptly ended autopilot leaves behind (PX4's /tmp/px4-sock-N), removed by stop().
+    the files an abruptly ended autopilot leaves behind (PX4's /tmp/px4-sock-N), removed by stop();
+    `moved` the (temporary folder, place) of working folders made outside the run's folder
+    (harness/families/runfiles.py: work_dir), put back in their place by stop().
     """
 
     procs: list[subprocess.Popen] = field(default_factory=list)
@@ -33,6 +35,7 @@ class Launched:
     clock: object = field(default_factory=WallClock)
     events: object = None
     stale: list[str] = field(default_factory=list)
+    moved: list[tuple[str, str]] = field(default_factory=list)
     settle_s: float = 0.0      # through the gate, the flight starts at this vehicle time at the earliest
     lock: int | None = None    # the fd holding this instance's lock (lock_instance), closed by stop()
     warm: bool = False         # a process was forked by a warm pool (harness/flying/warm.py), not started fresh
@@ -78,6 +81,9 @@ class Launched:
                 pass
         for path in self.stale:
             remove_stale_socket(path)
+        for tmp, place in self.moved:
+            move_back(tmp, place)
+        self.moved = []
         if self.lock is not None:
             os.close(self.lock)
             self.lock = None
