@@ -12,6 +12,8 @@ from typing import Sequence
 from harness.errors import InputError
 from harness.families.base import PARAMS_DIR, ControllerSpec, Family, Starter, bridge_command, is_elf_executable
 from harness.families.dialect import MAV_AUTOPILOT_ARDUPILOTMEGA, Dialect
+from harness.families.startup import Fatal
+from harness.model import Status
 
 ARDUCOPTER_PARAMS = PARAMS_DIR / "arducopter-iris.parm"
 ARDUCOPTER_SPEEDUP = 1000.0
@@ -131,6 +133,9 @@ class ArduCopter(Family):
     settle_s = ARDUCOPTER_SETTLE_S
     max_instance = ARDUCOPTER_MAX_INSTANCE
     shared_build = ("CPSDIFF_ARDUCOPTER", "arducopter-master", "bin/arducopter")
+    # AP_HAL_SITL's panic(): "PANIC: ..." then (with SITL_PANIC_EXIT, set by launch) exit; without it
+    # the process sleeps forever and never asks its physics for a step
+    fatal = (Fatal(r"^PANIC: ", Status.DIED),)
 
     def check_target(self, target: str, opts: dict[str, str], params: Sequence[tuple[str, float]],
                      where: str) -> str:
@@ -161,8 +166,9 @@ class ArduCopter(Family):
                                              gate=run.gate, json_numbers="float32",
                                              rest=spec.option("rest")),
                               "physics", death_signal="TERM"), "physics bridge", False)
+        env = dict(os.environ, SITL_PANIC_EXIT="1")      # a PANIC ends the process instead of hanging it
         run.started(run.start_fresh(arducopter_command(spec, instance, run.gcs_port, run.home, workdir, run.speedup,
-                                                       run.native_logs), "arducopter", cwd=workdir),
+                                                       run.native_logs), "arducopter", cwd=workdir, env=env),
                     "arducopter SITL", True)
 
     def ports(self, instance: int) -> tuple[tuple[int, ...], tuple[int, ...]]:

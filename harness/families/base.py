@@ -28,6 +28,7 @@ from aircraft.geo import Home
 from aircraft.wind import Wind
 from harness.errors import InputError
 from harness.families.dialect import Dialect
+from harness.families.startup import Fatal
 
 PARAMS_DIR = Path(__file__).resolve().parents[2] / "sitl" / "params"
 SHARED_AUTOPILOTS = Path(__file__).resolve().parents[3] / "shared" / "autopilots"
@@ -103,6 +104,8 @@ class Starter:
         path, tmp = work_dir(place)
         if tmp is not None:
             self.launched.moved.append((tmp, place))
+            if self.launched.watch is not None:
+                self.launched.watch.own.append(tmp)      # a line naming it names the harness's set-up
         return path
 
     def started(self, proc: subprocess.Popen, name: str, autopilot: bool) -> None:
@@ -131,6 +134,7 @@ class Family:
     max_instance: ClassVar[int | None] = None     # highest SITL instance number the binary takes
     shared_build: ClassVar[tuple[str, str, str] | None] = None   # (env variable, folder, probe) for real_autopilot
     path_target: ClassVar[bool] = True            # the SPEC target is a path (made absolute)
+    fatal: ClassVar[tuple[Fatal, ...]] = ()     # lines by which its binary says it will not fly (harness/families/startup.py)
 
     def check_target(self, target: str, opts: dict[str, str], params: Sequence[tuple[str, float]],
                      where: str) -> str:

@@ -16,6 +16,8 @@ from harness.errors import InputError
 from harness.families.base import PARAMS_DIR, ControllerSpec, Family, Starter, bridge_command, is_elf_executable
 from harness.families.runfiles import fresh_dir, remove_stale_socket
 from harness.families.dialect import MAV_AUTOPILOT_PX4, Dialect
+from harness.families.startup import Fatal
+from harness.model import Status
 
 PX4_PARAMS = PARAMS_DIR / "px4-iris.params"
 # Through the clock gate the flight starts at a fixed time on PX4's clock: seen with the shared
@@ -289,6 +291,12 @@ class Px4(Family):
     params_file = PX4_PARAMS
     settle_s = PX4_SETTLE_S
     shared_build = ("CPSDIFF_PX4", "px4-main", "bin/px4")
+    # its start-up script (rcS) failing on what the harness prepared (the etc/ copy, the airframe, the
+    # rootfs), or another PX4 on this instance; the script's own exit line comes after the cause
+    fatal = (Fatal(r"^Error: no autostart file found", Status.ERROR),
+             Fatal(r"^ERROR \[init\] Unknown model", Status.ERROR),
+             Fatal(r"PX4 server already running for instance", Status.ERROR, retry=True),
+             Fatal(r"^ERROR \[px4\] Startup script returned", Status.DIED))
 
     def check_target(self, target: str, opts: dict[str, str], params: Sequence[tuple[str, float]],
                      where: str) -> str:

@@ -46,7 +46,6 @@ ends every group: SIGTERM, then SIGKILL after a grace period.
 from __future__ import annotations
 
 import fcntl
-import math
 import os
 import re
 import tempfile
@@ -58,9 +57,12 @@ from urllib.parse import parse_qsl
 from aircraft.geo import Home
 from aircraft.physics import RESTS
 from aircraft.wind import Wind
-from harness.errors import InputError
+from harness.errors import InputError, input_file_problem
+from harness.model import Status
 from harness.families import builtin_names, by_builtin, by_kind, families, kinds
-from harness.families.base import SHARED_AUTOPILOTS, ControllerSpec, Starter, bridge_command, builtin_command, number_option
+from harness.families.base import (PARAMS_DIR, SHARED_AUTOPILOTS, ControllerSpec, Starter, bridge_command, builtin_command,
+                                   number_option)
+from harness.families.startup import Fatal, StartupWatch
 from harness.families.runfiles import socket_alive
 from harness.flying.processes import Launched, start_process
 from harness.station.clock import GatedClock
@@ -73,11 +75,47 @@ __all__ = ["ControllerSpec", "Launched", "parse_spec", "launch", "instance_limit
 BUILTIN_MAVLINK_BASE = 15760     # must match sitl/ports.py: the built-in's own UDP port is base + 10 x instance
 STRIDE = 10
 LINKS = ("ardupilot-json", "px4-hil")
+# a built-in SITL refusing a parameter at start (sitl/process.py); its exit is the watch's too
+BUILTIN_FATAL = (Fatal(r"unknown parameter", Status.REJECTED),)
 BUILTIN_OPTIONS = ("physics",)   # option keys of `builtin:` (lower-case keys; upper-case keys are autopilot parameters)
 
 
+def _given_once(pairs: list[tuple[str, object]], text: str, where: str, what: str) -> None:
+    """InputError naming `where` if a key appears twice in one SPEC (the query would keep one silently)."""
+    seen: set[str] = set()
+    for name, _ in pairs:
+        if name in seen:
+            raise InputError(f"{where}: {what} {name} is given twice in {text!r}: give it once")
+        seen.add(name)
+
+
+def _check_builtin_params(target: str, params: list[tuple[str, float]], where: str) -> None:
+    """InputError naming `where` for a parameter the built-in `target` does not have, a value its real
+    counterpart refuses (sitl/parameters.py: PX4's metadata, ArduPilot's documented ranges), or one
+    parameter given under two spellings (WP_SPD and WPNAV_SPEED): checked here, before anything
+    starts, so that a value no ground station would send is not flown into a timeout that looks
+    like a finding."""
+    from sitl.parameters import table    # the built-ins' parameter tables: data, no flight stack
+
+    tab = table(target)
+    spelt: dict[str, str] = {}
+    for name, value in params:
+        if why := tab.problem(name, value):
+            raise InputError(f"{where}: {why}")
+        kept = tab.spelling(name)[0]        # type: ignore[index]  # problem() said it has one
+        if kept in spelt:
+            raise InputError(f"{where}: parameter {name} and {spelt[kept]} are one parameter ({kept}): give it once")
+        spelt[kept] = name
+
+
 def parse_spec(text: str, where: str = "controller") -> ControllerSpec:
-    """Parse `kind:target?K=v&...`; InputError naming `where` if malformed."""
+    """Parse `kind:target?K=v&...`; InputError naming `where` if malformed.
+
+    Every kind: a parameter or option given twice, a value no MAVLink parameter can carry (a
+    float32) is refused; `builtin:` parameters are held to the built-in's table (names, ranges);
+    a real kind's target and parameters are checked by its family (harness/families/).
+    """
+    from sitl.parameters import float32_problem
     body, _, query = text.partition("?")
     kind, sep, target = body.partition(":")
     if not sep or not target:
@@ -100,11 +138,13 @@ def parse_spec(text: str, where: str = "controller") -> ControllerSpec:
             number = float(value)
         except ValueError:
             raise InputError(f"{where}: parameter {name}={value!r} is not a number") from None
-        if not math.isfinite(number):
-            raise InputError(f"{where}: parameter {name}={value!r} is not a finite number")
         if not re.fullmatch(r"[A-Z][A-Z0-9_]{0,15}", name):
             raise InputError(f"{where}: {name!r} is not a parameter name (upper case, at most 16 characters)")
+        if why := float32_problem(number):         # 1e39: PARAM_VALUE cannot carry it (read back as "no such")
+            raise InputError(f"{where}: parameter {name}={value} {why}")
         params.append((name, number))
+    _given_once(params, text, where, "parameter")
+    _given_once(options, text, where, "option")
     opts = dict(options)
     if opts.get("gate", "1") not in ("0", "1"):
         raise InputError(f"{where}: gate={opts['gate']!r}: expected 1 (hold the clock during set-up) or 0")
@@ -116,6 +156,7 @@ def parse_spec(text: str, where: str = "controller") -> ControllerSpec:
         if target not in names:
             raise InputError(f"{where}: unknown built-in {target!r} (known: {', '.join(dict.fromkeys(names.values()))})")
         target = names[target]
+        _check_builtin_params(target, params, where)
         link = opts.get("physics", "inprocess")
         if link not in LINKS + ("inprocess",):
             raise InputError(f"{where}: physics={link!r}: unknown physics link (known: inprocess, "
@@ -128,8 +169,8 @@ def parse_spec(text: str, where: str = "controller") -> ControllerSpec:
             number_option(opts["settle"], "settle", 0.0, 600.0, where)
         if "params" in opts:
             path = os.path.abspath(os.path.expanduser(opts["params"]))
-            if not os.path.isfile(path):
-                raise InputError(f"{where}: params={opts['params']}: no such file")
+            if why := input_file_problem(path):      # a regular file of a sane size: not a FIFO, not /dev/zero
+                raise InputError(f"{where}: params={opts['params']}: {why}")
             options = [(k, path if k == "params" else v) for k, v in options]
     return ControllerSpec(kind, target, tuple(params), text, tuple(options))
 
@@ -175,6 +216,9 @@ def launch(spec: ControllerSpec, instance: int, gcs_port: int, seed: int, home: 
     if lock is None:
         raise InstanceBusy(f"SITL instance {instance} is held by another run on this machine")
     launched = Launched([], [], log_dir, lock=lock)
+    fam = by_builtin(spec.target) if spec.kind == "builtin" else by_kind(spec.kind)
+    fatal = BUILTIN_FATAL if spec.kind == "builtin" else fam.fatal
+    launched.watch = StartupWatch(log_dir, fatal, [log_dir, str(PARAMS_DIR)])
 
     def start(cmd: list[str], name: str, cwd: str | None = None, env: dict[str, str] | None = None,
               death_signal: str = "KILL"):
@@ -201,7 +245,6 @@ def launch(spec: ControllerSpec, instance: int, gcs_port: int, seed: int, home: 
             raise
         launched.procs, launched.names = [proc], [f"{spec.target} SITL"]
         return launched
-    fam = by_builtin(spec.target) if spec.kind == "builtin" else by_kind(spec.kind)
     default_settle = 0.0 if spec.kind == "builtin" else fam.settle_s
     launched.settle_s = float(spec.option("settle", str(default_settle)))
     gate = None

@@ -14,6 +14,8 @@ import time
 from dataclasses import dataclass, field
 
 from harness.families.runfiles import move_back, remove_stale_socket
+from harness.families.startup import HEAR_S, Finding, StartupWatch
+from harness.model import Status
 from harness.station.clock import WallClock
 from sitl.parent_death import die_with_parent
 
@@ -39,6 +41,9 @@ class Launched:
     settle_s: float = 0.0      # through the gate, the flight starts at this vehicle time at the earliest
     lock: int | None = None    # the fd holding this instance's lock (lock_instance), closed by stop()
     warm: bool = False         # a process was forked by a warm pool (harness/flying/warm.py), not started fresh
+    watch: StartupWatch | None = None    # reads its logs for fatal lines (harness/families/startup.py)
+    started: float = field(default_factory=time.monotonic)
+    finding: Finding | None = None       # what problem() found, once it found something
 
     def dead(self) -> str | None:
         """Why the controller is no longer running (a process exited), or None."""
@@ -47,6 +52,34 @@ class Launched:
             if rc is not None:
                 how = f"killed by signal {-rc}" if rc < 0 else f"exited with code {rc}"
                 return f"{name} process {how}"
+        return None
+
+    def problem(self) -> Finding | None:
+        """Why this controller will not fly, or None: a fatal line in its logs, a process that exited (with its
+        last words), a gated bridge that never heard its autopilot (HEAR_S). Kept in `finding`."""
+        if self.finding is None:
+            self.finding = self._problem()
+        return self.finding
+
+    def _problem(self) -> Finding | None:
+        found = self.watch.scan() if self.watch is not None else None
+        if found is not None:
+            return found
+        why = self.dead()
+        if why is not None:
+            found = self.watch.scan(final=True) if self.watch is not None else None
+            if found is not None:
+                return Finding(found.status, f"{why}: {found.reason}", found.retry)
+            words = self.watch.last_words() if self.watch is not None else ""
+            # 126 / 127: what setpriv and the shell exit with when the program could not be run at all
+            # (execvp runs a file the kernel refuses as a shell script): the path it was given, not a flight
+            status = Status.ERROR if any(p.returncode in (126, 127) for p in self.procs) else Status.DIED
+            return Finding(status, why + (f": {words}" if words else ""))
+        clock = self.clock
+        if clock.gated and not clock.heard and time.monotonic() - self.started > HEAR_S:
+            words = self.watch.last_words() if self.watch is not None else ""
+            return Finding(Status.ERROR, f"the physics bridge heard nothing from the autopilot in {HEAR_S:g} s"
+                           + (f" (last line {words})" if words else ""))
         return None
 
     def stop(self, grace_s: float = 3.0) -> None:

@@ -52,33 +52,6 @@ class StartFailure(Exception):
     """The controller's processes could not start (a port taken, ...): the machine's fault, not the autopilot's."""
 
 
-def startup_failure(launched: Launched) -> tuple[Status, str] | None:
-    """Why a controller that exited before its first HEARTBEAT did (from its own stderr/stdout), or None.
-
-    A port someone else took is the machine's fault (retried elsewhere, else `error`); a parameter
-    the built-in does not know is a refusal (`rejected`, naming it); anything else is `died`.
-    """
-    why = launched.dead()
-    if why is None:
-        return None
-    lines = []
-    for name in sorted(os.listdir(launched.log_dir)) if os.path.isdir(launched.log_dir) else ():
-        if name.endswith((".stderr.log", ".stdout.log")):
-            try:
-                with open(os.path.join(launched.log_dir, name), errors="replace") as f:
-                    lines += [ln.strip() for ln in f.read()[-20000:].splitlines() if ln.strip()]
-            except OSError:
-                continue
-    for ln in lines:
-        if "already in use" in ln or "EADDRINUSE" in ln:
-            return Status.ERROR, f"could not start: {ln}"
-    for ln in lines:
-        if "unknown parameter" in ln:
-            return Status.REJECTED, ln.removeprefix("cpsdiff sitl: error: ")
-    last = next((ln for ln in reversed(lines) if "error" in ln.lower()), "")
-    return Status.DIED, why + (f": {last}" if last else "")
-
-
 def fly_one(spec: ControllerSpec, inp: Input, home: Home, opts: RunOptions, log_dir: str, instance: int,
             stop: threading.Event | None = None, listener=None, via=None, pool: InstancePool | None = None,
             warm=None) -> Flight:
@@ -128,7 +101,7 @@ def _fly_one(spec: ControllerSpec, inp: Input, home: Home, opts: RunOptions, log
         except InstanceBusy as exc:
             link.close()
             raise StartFailure(str(exc)) from None
-        dog = Watchdog(opts.budgets, sim_budget, opts.fence, launched.dead, time.monotonic, stop.is_set)
+        dog = Watchdog(opts.budgets, sim_budget, opts.fence, launched.problem, time.monotonic, stop.is_set)
         gcs = GroundStation(link, opts.energy, check=dog, clock=launched.clock, events=launched.events)
         if listener is not None:
             gcs.listeners.append(listener)
@@ -146,14 +119,11 @@ def _fly_one(spec: ControllerSpec, inp: Input, home: Home, opts: RunOptions, log
         gcs.watch()
     except FlightError as exc:
         status, reason = exc.status, exc.reason
-        if status is Status.DIED and launched is not None and (gcs is None or gcs.view.sysid is None):
-            early = startup_failure(launched)        # it never said a word: why did it go?
-            if early is not None:
-                status, reason = early
-                if status is Status.ERROR:
-                    launched.stop()
-                    link.close()
-                    raise StartFailure(reason) from None
+        found = launched.finding if launched is not None else None
+        if found is not None and found.retry and (gcs is None or gcs.view.sysid is None):
+            launched.stop()                          # a port or an instance taken meanwhile: try another one
+            link.close()
+            raise StartFailure(f"could not start: {found.reason}") from None
     except StartFailure:
         raise
     except Exception as exc:             # a harness bug must not lose the other vehicle's result

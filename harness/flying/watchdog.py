@@ -11,6 +11,7 @@ from typing import Callable
 
 from aircraft.geo import ned_from_geodetic
 from harness.station.gcs import FlightError, GroundStation
+from harness.families.startup import Finding
 from harness.model import Status
 
 
@@ -37,10 +38,14 @@ class Fence:
 
 
 class Watchdog:
-    """The check a GroundStation calls after each batch of messages."""
+    """The check a GroundStation calls after each batch of messages.
+
+    `alive()` says why the controller will not fly (harness.flying.processes.Launched.problem: a fatal
+    line in its logs, a process that exited, a bridge that never heard its autopilot), or None.
+    """
 
     def __init__(self, budgets: Budgets, sim_budget_s: float, fence: Fence | None,
-                 alive: Callable[[], str | None], wall: Callable[[], float], stop: Callable[[], bool]):
+                 alive: Callable[[], Finding | None], wall: Callable[[], float], stop: Callable[[], bool]):
         self.b = budgets
         self.sim_budget_s = sim_budget_s
         self.fence = fence
@@ -60,9 +65,9 @@ class Watchdog:
             raise FlightError(Status.ERROR, "interrupted")
         if now >= self._next_alive:
             self._next_alive = now + 0.1
-            why = self.alive()
-            if why:
-                raise FlightError(Status.DIED, why)
+            found = self.alive()
+            if found is not None:
+                raise FlightError(found.status, found.reason)
         if now - self.t0_wall > self.b.wall_time_s:
             raise FlightError(Status.TIMEOUT, f"wall-time budget of {self.b.wall_time_s:g} s exceeded")
         # silence counts once the vehicle has spoken: before that it is starting (set-up budget below),

@@ -29,6 +29,7 @@ class WallClock:
     """Timers on the wall clock; nothing to step."""
 
     gated = False
+    heard = True
 
     def __init__(self, wall=time.monotonic):
         self._wall = wall
@@ -87,6 +88,13 @@ class GatedClock:
                 self.sock.sendto(f"L {limit!r}".encode(), self.peer)
             except OSError:
                 pass
+
+    @property
+    def heard(self) -> bool:
+        """Whether the bridge has held once: it holds on its autopilot's frames, so it has heard from it."""
+        if self.peer is None and self.gated:
+            self._read()
+        return self.peer is not None
 
     def now(self) -> float:
         """Simulation time of the last hold: the time up to which the vehicle's telemetry is complete."""
