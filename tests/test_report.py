@@ -143,6 +143,23 @@ def test_summary_averages_best_so_far_at_30_and_100(tmp_path):
     assert "crashed" in (tmp_path / "out" / "report.md").read_text()
 
 
+@stacks
+def test_campaigns_that_tie_on_their_best_diff_make_a_report(tmp_path):
+    """random and hcrr start from the same first input: two campaigns whose best Diffs are equal (make compare
+    ITER=2 SEEDS=1 crashed comparing them)."""
+    inp = Input(Mission((MissionItem(Command.TAKEOFF, 40.4222, -86.9322, 10.0), MissionItem(Command.LAND))))
+    dbs = []
+    for alg in ("random", "hcrr"):
+        db = tmp_path / f"{alg}.db"
+        with Store(db) as st:
+            c = st.create_campaign(f"paper-{alg}-seed1", "", alg, 1)
+            st.add_evaluation(c.id, 0, Evaluation(inp, _ok(100.0), _ok(125.0)))
+        dbs.append(db)
+    res = report.write_report(dbs, tmp_path / "out", dpi=60)
+    text = (tmp_path / "out" / "report.md").read_text()
+    assert "25.00 %" in text and all(p.exists() for p in res.figures)
+
+
 def test_bad_input_is_one_line_naming_the_file(tmp_path, capsys):
     bad = tmp_path / "notes.db"
     bad.write_text("hello")

@@ -142,10 +142,12 @@ def write_report(dbs: Sequence[str | Path], out: str | Path, *, at: Sequence[int
               f"{ev.b.consumed_mah:.1f} mAh in {ev.b.flight_time_s:.1f} s over {ev.b.distance_m:.1f} m; "
               f"{wind_text(ev.input.wind)}. Mission files: `best.waypoints`, `best.plan`. "
               f"Smallest sub-mission keeping 90 % of it: `cpsdiff minimize {c.db} --evaluation {c.eval_id(se.idx)}`.")
-        top_raw = max((cc.best.diff, cc) for cc in campaigns if cc.best is not None)
-        if top_raw[1] is not c or top_raw[1].best.idx != se.idx:
-            doc.p(f"The largest Diff the search saw was {pct(top_raw[0])} ({top_raw[1].label}, "
-                  f"`{top_raw[1].eval_id(top_raw[1].best.idx)}`); the finding above is the best *confirmed* one.")
+        # the first campaign of the largest Diff (campaigns that tie, e.g. random and hcrr starting from the
+        # same first input, are not compared beyond it)
+        raw = max((cc for cc in campaigns if cc.best is not None), key=lambda cc: cc.best.diff)
+        if raw is not c or raw.best.idx != se.idx:
+            doc.p(f"The largest Diff the search saw was {pct(raw.best.diff)} ({raw.label}, "
+                  f"`{raw.eval_id(raw.best.idx)}`); the finding above is the best *confirmed* one.")
         doc.table(ITEM_HEADER, mission_rows(ev, ev.input.mission), right=ITEM_RIGHT)
         logs = conf.native_logs if conf is not None else []
         if logs:
