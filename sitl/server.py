@@ -43,6 +43,15 @@ MAX_PEERS = 4
 RETRANSMIT_WINDOW_S = 6.0        # a COMMAND_LONG retry (confirmation > 0) within this of the original is a duplicate
 
 
+
+def statustext_chunks(severity: int, text: str, text_id: int) -> list:
+    """The STATUSTEXT messages of one text: one with id 0 if it fits in 50 bytes, else 50-byte chunks of `text_id`."""
+    data = text.encode()
+    if len(data) <= 50:
+        return [mavlink.MAVLink_statustext_message(severity, data)]
+    return [mavlink.MAVLink_statustext_message(severity, data[i:i + 50], text_id, seq)
+            for seq, i in enumerate(range(0, len(data), 50))]
+
 class Telemetry:
     """What the shell last measured, for the streams: filled every physics step (cheap assignments).
 
@@ -538,6 +547,7 @@ class MavlinkServer:
         self.ftp = FtpServer(family, lambda: self.stack.params, getattr(stack, "defaults", {}), self.send, wall,
                              self._banner)
         self._armed_before = False     # SYS_STATUS: ArduPilot's logging is enabled from the first arming on
+        self._text_id = 0              # the id of the last chunked STATUSTEXT
         self.periods_us: dict[str, int] = {k: int(v * 1e6) for k, v in DEFAULT_STREAMS.items()}
         self.periods_us["SERVO_OUTPUT_RAW"] = int(family.servo_interval_s * 1e6)
         self.next_due_us: dict[str, int] = {k: 0 for k in self.periods_us}
@@ -625,7 +635,13 @@ class MavlinkServer:
                 pass
 
     def text(self, severity: int, text: str) -> None:
-        self.send(mavlink.MAVLink_statustext_message(severity, text[:50].encode()))
+        """STATUSTEXT; a text over 50 bytes goes in chunks of one id (chunk_seq 0, 1, ...), as ArduPilot sends it."""
+        for msg in statustext_chunks(severity, text, self._next_text_id()):
+            self.send(msg)
+
+    def _next_text_id(self) -> int:
+        self._text_id = self._text_id % 65535 + 1
+        return self._text_id
 
     def _banner(self) -> None:
         """What ArduCopter says when a ground station opens @PARAM/param.pck: firmware and frame."""

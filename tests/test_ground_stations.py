@@ -536,3 +536,33 @@ def test_a_renamed_parameter_is_taken_in_either_spelling(vehicles):
     # the PX4-like has no such spelling
     w = vehicles("px4")
     assert _param(w, "WP_SPD") is None
+
+
+def test_a_statustext_in_chunks_is_read_whole(tmp_path):
+    """A refusal longer than 50 characters comes as STATUSTEXT chunks of one id (ArduPilot's way; the built-ins'
+    too): the ground station keeps the whole text, not its last chunk's tail ("... invalid argu" + "ments")."""
+    import socket as _socket
+
+    from harness.station.gcs import GroundStation
+    from harness.station.link import Link
+    from pymavlink.dialects.v20 import ardupilotmega as mav
+    from sitl.server import statustext_chunks
+
+    text = "Arm: Internal errors 0x100000 l:279 invalid arguments to a call (cpsdiff test)"
+    chunks = statustext_chunks(4, text, 7)
+    assert len(chunks) == 2 and [c.chunk_seq for c in chunks] == [0, 1] and {c.id for c in chunks} == {7}
+    assert statustext_chunks(4, "short", 8)[0].id == 0
+    link = Link(tlog=str(tmp_path / "t.tlog"))
+    vehicle = _socket.socket(_socket.AF_INET, _socket.SOCK_DGRAM)
+    sender = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+    try:
+        g = GroundStation(link)
+        for m in [mav.MAVLink_statustext_message(6, b"before"), *chunks, mav.MAVLink_statustext_message(6, b"after")]:
+            vehicle.sendto(m.pack(sender), link.address)
+        deadline = time.monotonic() + 5.0
+        while len(g.view.texts) < 3 and time.monotonic() < deadline:
+            g.pump(0.05)
+        assert g.view.texts == ["before", text, "after"]
+    finally:
+        vehicle.close()
+        link.close()

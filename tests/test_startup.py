@@ -158,3 +158,45 @@ def test_a_fatal_line_is_an_error_when_it_names_the_harnesss_paths_else_its_own_
     (tmp_path / "px4.stderr.log").write_text("setpriv: failed to execute /x/bin/px4: No such file or directory\n")
     assert watch.scan(final=True).status is Status.ERROR
     assert "px4: setpriv" in watch.last_words()
+
+
+@pytest.mark.skipif(not PX4, reason=ENABLE_HINT)
+def test_px4_killed_mid_flight_is_died_and_leaves_no_socket(tmp_path):
+    """SIGKILL of PX4 in flight: `died` with the signal in the reason, and no /tmp/px4-sock-N left behind."""
+    import signal
+    import threading
+
+    from harness.families.px4 import px4_socket
+
+    instance = POOL.take()
+    mission = SMOKE.mission("smoke")
+    opts = RunOptions(budgets=SMOKE.budgets.to_watchdog(mission, SMOKE.home), energy=SMOKE.energy,
+                      fence=SMOKE.fence.to_watchdog(), native_logs=False)
+    out: dict = {}
+    run_dir = tmp_path / "killed"
+    t = threading.Thread(target=lambda: out.update(r=fly_one(parse_spec(f"px4:{PX4}"), Input(mission), SMOKE.home,
+                                                                opts, str(run_dir), instance).result))
+    t.start()
+    deadline = time.monotonic() + 60.0
+    pid = None
+    while pid is None and time.monotonic() < deadline:
+        for d in os.listdir("/proc"):
+            try:
+                with open(f"/proc/{d}/cmdline", "rb") as f:
+                    cmd = f.read().split(b"\0")
+            except OSError:
+                continue
+            if cmd and cmd[0].endswith(b"/bin/px4") and str(run_dir).encode() in cmd[0]:
+                pid = int(d)
+        time.sleep(0.2)
+    assert pid is not None, "px4 never started"
+    while not (run_dir / "flight.tlog").exists() or (run_dir / "flight.tlog").stat().st_size < 80_000:
+        assert time.monotonic() < deadline and t.is_alive(), "the flight did not get going"
+        time.sleep(0.1)                               # armed and flying: telemetry at 50 Hz
+    assert os.path.exists(px4_socket(instance))
+    os.kill(pid, signal.SIGKILL)
+    t.join(120.0)
+    r = out["r"]
+    assert r.status is Status.DIED and "killed by signal 9" in r.reason, (r.status, r.reason)
+    assert r.armed_sim_s is not None and r.consumed_mah > 0, "killed before it flew"
+    assert not os.path.exists(px4_socket(instance))

@@ -139,10 +139,11 @@ class StartupWatch:
                 return Finding(status, f"{_who(log)}: {line}", fatal.retry)
         return None
 
-    def last_words(self) -> str:
-        """The autopilot's last line that reads like a failure (else its last line), for a reason with nothing better."""
+    def last_words(self, failure: bool = True) -> str:
+        """For a reason with nothing better: the last line that reads like a failure (`failure`, else none is
+        looked for: a process killed by a signal said nothing of it), else the last line."""
         self.scan(final=True)
-        for name, line in reversed(self.recent):
+        for name, line in reversed(self.recent if failure else ()):
             if re.search(r"error|panic|fail|abort|exception|not found", line, re.IGNORECASE):
                 return f"{_who(name)}: {line}"
         return f"{_who(self.recent[-1][0])}: {self.recent[-1][1]}" if self.recent else ""

@@ -70,7 +70,10 @@ class Launched:
             found = self.watch.scan(final=True) if self.watch is not None else None
             if found is not None:
                 return Finding(found.status, f"{why}: {found.reason}", found.retry)
-            words = self.watch.last_words() if self.watch is not None else ""
+            killed = any(p.returncode is not None and p.returncode < 0 for p in self.procs)
+            words = self.watch.last_words(failure=not killed) if self.watch is not None else ""
+            if killed and words:
+                words = f"its last line {words}"
             # 126 / 127: what setpriv and the shell exit with when the program could not be run at all
             # (execvp runs a file the kernel refuses as a shell script): the path it was given, not a flight
             status = Status.ERROR if any(p.returncode in (126, 127) for p in self.procs) else Status.DIED

@@ -148,6 +148,7 @@ class GroundStation:
         self._acks: list = []
         self._params: dict[str, float] = {}
         self._mission_msgs: list = []
+        self._text_chunk: tuple[int, int] | None = None   # (id, chunk_seq) of the last STATUSTEXT chunk
         self.listeners: list[Callable[[object], None]] = []
 
     # ------------------------------------------------------------------ receiving
@@ -279,7 +280,15 @@ class GroundStation:
                     self.item_index = index
         elif t == "STATUSTEXT":
             text = m.text if isinstance(m.text, str) else m.text.decode(errors="replace")
-            v.texts.append(text.rstrip("\x00"))
+            text = text.rstrip("\x00")
+            # MAVLink 2 sends a text longer than 50 characters in chunks of one id, chunk_seq 0, 1, ...
+            # ("Arm: Internal errors ..." arrives as several): each chunk extends the text it continues
+            chunk_id, seq = getattr(m, "id", 0) or 0, getattr(m, "chunk_seq", 0) or 0
+            if chunk_id and seq > 0 and self._text_chunk == (chunk_id, seq - 1) and v.texts:
+                v.texts[-1] += text
+            else:
+                v.texts.append(text)
+            self._text_chunk = (chunk_id, seq) if chunk_id else None
         elif t == "COMMAND_ACK":
             self._acks.append(m)
         elif t == "PARAM_VALUE":
