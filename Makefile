@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 CPSDIFF := $(VENV)/bin/cpsdiff
 STAMP  := $(VENV)/.setup-stamp
 
-.PHONY: setup test demo bench clean real
+.PHONY: setup test docs-test demo bench clean real
 
 setup: $(STAMP)
 
@@ -21,6 +21,12 @@ $(STAMP): pyproject.toml setup.py $(NATIVE)
 
 test: $(STAMP)
 	$(PY) -m pytest $(PYTEST_ARGS)
+
+# The docs are tests: every command of README.md and docs/*.md run as written, from a throw-away copy
+# of the repository, with the campaign-size knobs of docs/testing.md (tests/doccmds.py; DOCS_ARGS,
+# e.g. DOCS_ARGS="--list" or DOCS_ARGS="--only fly README.md").
+docs-test: $(STAMP)
+	$(PY) -m tests.doccmds $(DOCS_ARGS)
 
 bench: $(STAMP)
 	$(CPSDIFF) bench $(BENCH_ARGS)
