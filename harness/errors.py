@@ -6,15 +6,26 @@ cannot be written, no free SITL instance.
 """
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import sqlite3
+import stat
 from os import PathLike
+from typing import Iterator
 
 # The start of the RuntimeError harness/flying/launch.py's InstancePool.take raises when every instance of
 # its range has a port in use (matched until it raises NoFreeInstance).
 NO_FREE_INSTANCE = "no free SITL instance"
 _DISK_FULL = {errno.ENOSPC, errno.EDQUOT}
+# The most an input file (scenario YAML, mission file, parameter file) may hold before it is read:
+# far beyond any real one (a 700-item .plan is about 300 kB), and little enough to read at once.
+MAX_INPUT_BYTES = 16 * 1024 * 1024
+# The least free space a run's output needs before anything starts (a flight's logs, trace and
+# stored evaluation are a few hundred kB; less than this is a disk that fills during the run).
+MIN_FREE_BYTES = 1024 * 1024
+_KINDS = ((stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
+          (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"), (stat.S_ISDIR, "a folder"))
 _PATH_ERRORS = (PermissionError, IsADirectoryError, NotADirectoryError, FileExistsError)
 
 
@@ -45,6 +56,22 @@ def parse_failure(exc: ValueError) -> str:
     return f"a value cannot be read ({text if len(text) <= 60 else text[:57] + '...'})"
 
 
+def check_counts(args: object, limits: dict[str, tuple[int, int | None]]) -> None:
+    """InputError naming the flag (`--repeats: must be at least 1, got 0`) for a count of the parsed
+    command line outside its (least, most) limits; None values (not given) pass. Every subcommand
+    checks its counts this way first, before a scenario is loaded or anything is stored or started."""
+    for dest, (least, most) in limits.items():
+        value = getattr(args, dest, None)
+        if value is None:
+            continue
+        flag = "--" + dest.replace("_", "-")
+        if value < least:
+            need = "0 or more" if least == 0 else f"at least {least}"
+            raise InputError(f"{flag}: must be {need}, got {value}")
+        if most is not None and value > most:
+            raise InputError(f"{flag}: must be in {least}..{most}, got {value}")
+
+
 class NoFreeInstance(RuntimeError):
     """Every SITL instance of a pool's range has a port in use (for harness/flying/launch.py's InstancePool.take
     to raise instead of a bare RuntimeError; the command line reports either in one line)."""
@@ -60,13 +87,89 @@ def _stat(path: str) -> os.stat_result | str | None:
         return exc.strerror or str(exc)
 
 
+def _kind(mode: int) -> str:
+    """What a file of this st_mode is, for a one-line error ("a FIFO (named pipe)", ...)."""
+    return next((name for test, name in _KINDS if test(mode)), "not a regular file")
+
+
+def _size_problem(size: int, max_bytes: int | None) -> str | None:
+    """Why a file of `size` bytes is too large to read as input, or None."""
+    if max_bytes is not None and size > max_bytes:
+        return f"{size / 2**20:.1f} MiB is larger than an input file may be ({max_bytes // 2**20} MiB)"
+    return None
+
+
+def input_file_problem(path: str | PathLike[str], max_bytes: int | None = MAX_INPUT_BYTES) -> str | None:
+    """Why `path` cannot be read as an input file, or None: a regular file (or a symlink to one) of
+    at most `max_bytes` (None: any size, e.g. a results store).
+
+    Checked before a file is opened: a FIFO would block the read forever, /dev/zero would grow the
+    process until the kernel kills it, a folder or a socket cannot be read at all.
+    """
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return "no such file"
+    except OSError as exc:
+        return f"cannot be looked at ({exc.strerror or exc})"
+    if not stat.S_ISREG(st.st_mode):
+        return f"is {_kind(st.st_mode)}, not a regular file"
+    return _size_problem(st.st_size, max_bytes)
+
+
+def read_input_bytes(path: str | PathLike[str], max_bytes: int | None = MAX_INPUT_BYTES) -> bytes:
+    """The bytes of an input file, checked as `input_file_problem` says on the file that was opened
+    (so a file swapped for a FIFO meanwhile cannot block); InputError `FILE: cannot read: ...`."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)     # a FIFO opens without a writer
+    except FileNotFoundError:
+        raise InputError.at(path, "", "cannot read: no such file") from None
+    except OSError as exc:
+        raise InputError.at(path, "", f"cannot read: {exc.strerror or exc}") from None
+    with os.fdopen(fd, "rb") as f:
+        st = os.fstat(f.fileno())
+        why = (f"is {_kind(st.st_mode)}, not a regular file" if not stat.S_ISREG(st.st_mode)
+               else _size_problem(st.st_size, max_bytes))
+        if why:
+            raise InputError.at(path, "", f"cannot read: {why}")
+        try:
+            data = f.read() if max_bytes is None else f.read(max_bytes + 1)
+        except OSError as exc:
+            raise InputError.at(path, "", f"cannot read: {exc.strerror or exc}") from None
+    if max_bytes is not None and (why := _size_problem(len(data), max_bytes)):     # it grew while read
+        raise InputError.at(path, "", f"cannot read: {why}")
+    return data
+
+
+def read_input_text(path: str | PathLike[str], max_bytes: int | None = MAX_INPUT_BYTES) -> str:
+    """The UTF-8 text of an input file (scenario, mission file), read through `read_input_bytes`."""
+    try:
+        return read_input_bytes(path, max_bytes).decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError.at(path, "", f"cannot read: not UTF-8 text (byte {exc.start})") from None
+
+
+def free_space_problem(folder: str) -> str | None:
+    """Why the file system of the existing `folder` cannot take a run's output, or None: less than
+    MIN_FREE_BYTES free (for this user) is a disk that fills before the run is stored."""
+    try:
+        st = os.statvfs(folder)
+    except OSError:
+        return None                        # not knowable here: the writes themselves will say
+    free = st.f_bavail * st.f_frsize
+    if free < MIN_FREE_BYTES:
+        return f"the disk is full ({free // 1024} KiB free in {folder}; a run needs at least {MIN_FREE_BYTES // 2**20} MiB)"
+    return None
+
+
 def path_problem(path: str | PathLike[str], folder: bool) -> str | None:
     """Why `path` cannot be used to write a file (folder False) or files into a folder (folder True), or None.
 
     Checked before anything starts, so that a bad --db or --out is reported in one line and nothing
-    is created: an existing path must be of the right kind and writable; a new one needs its
-    nearest existing ancestor to be a folder this user can create things in (the folders between
-    are created later). Permission bits are what os.access says (they do not stop root).
+    is created: an existing path must be of the right kind (a file a regular one: SQLite on a FIFO
+    would block) and writable; a new one needs its nearest existing ancestor to be a folder this
+    user can create things in (the folders between are created later); and the disk it is on must
+    have room (free_space_problem). Permission bits are what os.access says (they do not stop root).
     """
     full = os.path.abspath(os.fspath(path))
     st = _stat(full)
@@ -78,6 +181,8 @@ def path_problem(path: str | PathLike[str], folder: bool) -> str | None:
             return "exists and is not a folder"
         if not folder and is_dir:
             return "is a folder, not a file"
+        if not folder and not stat.S_ISREG(st.st_mode):
+            return f"is {_kind(st.st_mode)}, not a regular file"
         if folder and not os.access(full, os.W_OK | os.X_OK):
             return "no permission to write in this folder"
         if not folder and not os.access(full, os.R_OK | os.W_OK):
@@ -85,7 +190,7 @@ def path_problem(path: str | PathLike[str], folder: bool) -> str | None:
         parent = os.path.dirname(full)
         if not folder and not os.access(parent, os.W_OK | os.X_OK):
             return f"no permission to write in its folder {parent}"
-        return None
+        return free_space_problem(full if folder else parent)
     ancestor = os.path.dirname(full)
     while True:
         st = _stat(ancestor)
@@ -98,7 +203,7 @@ def path_problem(path: str | PathLike[str], folder: bool) -> str | None:
         return f"{ancestor} is a file, not a folder"
     if not os.access(ancestor, os.W_OK | os.X_OK):
         return f"no permission to create it in {ancestor}"
-    return None
+    return free_space_problem(ancestor)
 
 
 def disk_full(exc: BaseException) -> bool:
@@ -114,6 +219,18 @@ def disk_full(exc: BaseException) -> bool:
             return True
         e = e.__cause__ or e.__context__
     return False
+
+
+@contextlib.contextmanager
+def disk_full_names(path: str | PathLike[str]) -> Iterator[None]:
+    """Within it, a full disk that names no file (a write() of an open file) names `path`, the output
+    it was being written under, so the one line harness/cli.py prints says where (machine_problem)."""
+    try:
+        yield
+    except Exception as exc:
+        if disk_full(exc) and not getattr(exc, "filename", None):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), os.fspath(path)) from exc
+        raise
 
 
 def machine_problem(exc: BaseException) -> str | None:

@@ -36,6 +36,7 @@ from sitl.control.mixer import ardupilot_mix
 from sitl.control.pid import PID
 from sitl.control.scurve import SCurve, advance_legs
 from sitl.control.shaping import shape_pos_vel_accel, shape_pos_vel_accel_2d, shape_vel_accel
+from sitl.arducopter_params import DEFAULTS, RENAMED   # names, defaults and ranges: data, read by the harness too
 from sitl.core import Estimate, LandedState, MissionState, NavItem, Renamed, StackEvents
 
 CMD_WAYPOINT = 16
@@ -48,43 +49,6 @@ NAV_CMDS = (CMD_WAYPOINT, CMD_LOITER_TIME, CMD_RTL, CMD_LAND, CMD_TAKEOFF)
 
 MODES = ("STABILIZE", "ALT_HOLD", "AUTO", "GUIDED", "LOITER", "RTL", "LAND", "BRAKE")
 ARMABLE = ("STABILIZE", "ALT_HOLD", "GUIDED", "LOITER")
-
-# Defaults, MAVLink names and ArduPilot units (cm, cm/s, cdeg ...). Sources: sitl/README.md.
-DEFAULTS: dict[str, float] = {
-    # waypoint navigation (AC_WPNav)
-    "WPNAV_SPEED": 1000.0, "WPNAV_RADIUS": 200.0, "WPNAV_SPEED_UP": 250.0, "WPNAV_SPEED_DN": 150.0,
-    "WPNAV_ACCEL": 250.0, "WPNAV_ACCEL_Z": 100.0, "WPNAV_JERK": 1.0, "WPNAV_ACCEL_C": 0.0,
-    "WP_YAW_BEHAVIOR": 2.0,
-    # loiter / brake (AC_Loiter)
-    "LOIT_SPEED": 1250.0, "LOIT_ACC_MAX": 500.0, "LOIT_BRK_ACCEL": 250.0, "LOIT_BRK_JERK": 500.0,
-    # position controller (AC_PosControl)
-    "PSC_POSXY_P": 1.0, "PSC_VELXY_P": 2.0, "PSC_VELXY_I": 1.0, "PSC_VELXY_D": 0.5,
-    "PSC_VELXY_IMAX": 1000.0, "PSC_VELXY_FLTE": 5.0, "PSC_VELXY_FLTD": 5.0,
-    "PSC_POSZ_P": 1.0, "PSC_VELZ_P": 5.0, "PSC_ACCZ_P": 0.5, "PSC_ACCZ_I": 1.0, "PSC_ACCZ_D": 0.0,
-    "PSC_ACCZ_IMAX": 800.0, "PSC_ACCZ_FLTE": 20.0, "PSC_JERK_XY": 5.0, "PSC_JERK_Z": 5.0,
-    "ANGLE_MAX": 3000.0,
-    # attitude controller (AC_AttitudeControl / _Multi)
-    "ATC_ANG_RLL_P": 4.5, "ATC_ANG_PIT_P": 4.5, "ATC_ANG_YAW_P": 4.5,
-    "ATC_ACCEL_R_MAX": 110000.0, "ATC_ACCEL_P_MAX": 110000.0, "ATC_ACCEL_Y_MAX": 27000.0,
-    "ATC_INPUT_TC": 0.15, "ATC_SLEW_YAW": 6000.0, "ATC_RATE_FF_ENAB": 1.0, "ATC_ANGLE_BOOST": 1.0,
-    "ATC_THR_MIX_MIN": 0.1, "ATC_THR_MIX_MAX": 0.5,
-    "ATC_RAT_RLL_P": 0.135, "ATC_RAT_RLL_I": 0.135, "ATC_RAT_RLL_D": 0.0036, "ATC_RAT_RLL_IMAX": 0.5,
-    "ATC_RAT_RLL_FLTT": 20.0, "ATC_RAT_RLL_FLTE": 0.0, "ATC_RAT_RLL_FLTD": 20.0, "ATC_RAT_RLL_FF": 0.0,
-    "ATC_RAT_PIT_P": 0.135, "ATC_RAT_PIT_I": 0.135, "ATC_RAT_PIT_D": 0.0036, "ATC_RAT_PIT_IMAX": 0.5,
-    "ATC_RAT_PIT_FLTT": 20.0, "ATC_RAT_PIT_FLTE": 0.0, "ATC_RAT_PIT_FLTD": 20.0, "ATC_RAT_PIT_FF": 0.0,
-    "ATC_RAT_YAW_P": 0.18, "ATC_RAT_YAW_I": 0.018, "ATC_RAT_YAW_D": 0.0, "ATC_RAT_YAW_IMAX": 0.5,
-    "ATC_RAT_YAW_FLTT": 20.0, "ATC_RAT_YAW_FLTE": 2.5, "ATC_RAT_YAW_FLTD": 0.0, "ATC_RAT_YAW_FF": 0.0,
-    # motors (AP_MotorsMulticopter)
-    "MOT_SPIN_ARM": 0.10, "MOT_SPIN_MIN": 0.15, "MOT_SPIN_MAX": 0.95, "MOT_THST_EXPO": 0.65,
-    "MOT_THST_HOVER": 0.35, "MOT_HOVER_LEARN": 2.0, "MOT_YAW_HEADROOM": 200.0, "MOT_SPOOL_TIME": 0.5,
-    "MOT_PWM_MIN": 1000.0, "MOT_PWM_MAX": 2000.0,
-    # landing, RTL, mission, arming
-    "LAND_SPEED": 50.0, "LAND_SPEED_HIGH": 0.0, "LAND_ALT_LOW": 1000.0,
-    "RTL_ALT": 1500.0, "RTL_SPEED": 0.0, "RTL_ALT_FINAL": 0.0, "RTL_LOIT_TIME": 5000.0,
-    "RTL_CLIMB_MIN": 0.0, "RTL_CONE_SLOPE": 3.0,
-    "MIS_OPTIONS": 4.0, "AUTO_OPTIONS": 0.0, "DISARM_DELAY": 10.0,
-    "ARMING_CHECK": 1.0,        # 1 = all checks (AP_Arming); the built-in's only check is the mode
-}
 
 # spool states (AP_Motors::SpoolState)
 SHUT_DOWN, GROUND_IDLE, SPOOLING_UP, THROTTLE_UNLIMITED, SPOOLING_DOWN = range(5)
@@ -105,11 +69,6 @@ _pi = math.pi
 _tau = 2.0 * math.pi
 _acatt = native.load("sitl._acatt")           # the attitude controller and motor output in C (setup.py; optional)
 _pid = native.load("sitl.control._pid")       # the PID in C (setup.py; optional)
-
-
-# Spellings newer ArduPilot uses for parameters this built-in keeps under their 4.6 names: master
-# after the shared build (AC_WPNav's "SPD", index 14, m/s, "0 was SPEED") replaced WPNAV_SPEED (cm/s).
-RENAMED: Mapping[str, Renamed] = MappingProxyType({"WP_SPD": Renamed("WPNAV_SPEED", 100.0)})
 
 
 class ArduCopterStack:

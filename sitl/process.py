@@ -26,6 +26,7 @@ from aircraft.geo import Home
 from aircraft.wind import Wind
 from sitl.core import param_spelling
 from sitl.family import FAMILIES, Family
+from sitl.parameters import table
 from sitl.ports import builtin_ports
 from sitl.server import MavlinkServer, Telemetry
 
@@ -108,6 +109,9 @@ class SitlProcess:
             raise ValueError(f"unknown built-in autopilot {opts.autopilot!r} (known: {', '.join(FAMILIES)})")
         if opts.idle_clock not in IDLE_CLOCKS:
             raise ValueError(f"unknown idle clock {opts.idle_clock!r} (known: {', '.join(IDLE_CLOCKS)})")
+        for name, value in opts.params.items():         # before anything is built: one line, exit 2
+            if why := table(opts.autopilot).held_problem(name, value):
+                raise ValueError(why)
         self.opts = opts
         self.family = FAMILIES[opts.autopilot]
         self.vehicle = make_physics(opts)
@@ -115,8 +119,8 @@ class SitlProcess:
         self.estimator = Estimator(opts.home, self.sensors)
         self.stack = make_stack(self.family, opts.home, opts.seed)
         for name, value in opts.params.items():
-            if not (spelt := param_spelling(self.stack, name)):
-                raise ValueError(f"unknown parameter {name!r} for {self.family.name}")
+            spelt = param_spelling(self.stack, name)
+            assert spelt is not None              # the table above has every name the stack has
             self.stack.set_param(spelt[0], value * spelt[1])
         ports = builtin_ports(opts.instance)
         gcs = opts.gcs or ("127.0.0.1", ports.gcs)

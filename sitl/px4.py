@@ -40,6 +40,7 @@ from sitl.control.mathutil import GRAVITY, constrain, lp_alpha, q_from_two_vecto
 from sitl.control.mixer import Px4Allocator
 from sitl.control.velsmooth import VelocitySmoothing, time_synchronize
 from sitl.core import Estimate, LandedState, MissionState, NavItem, StackEvents
+from sitl.px4_params import DEFAULTS   # names, defaults and ranges: data, read by the harness too
 
 CMD_WAYPOINT = 16
 CMD_LOITER_TIME = 19
@@ -52,44 +53,6 @@ NAV_CMDS = (CMD_WAYPOINT, CMD_LOITER_TIME, CMD_RTL, CMD_LAND, CMD_TAKEOFF)
 MODES = ("MANUAL", "ALTCTL", "POSCTL", "AUTO.MISSION", "AUTO.LOITER", "AUTO.RTL", "AUTO.LAND",
          "AUTO.TAKEOFF", "AUTO.READY")
 ARMABLE = ("MANUAL", "ALTCTL", "POSCTL", "AUTO.MISSION", "AUTO.LOITER", "AUTO.TAKEOFF", "AUTO.READY")
-
-DEFAULTS: dict[str, float] = {
-    # trajectory / auto (mc_pos_control multicopter_autonomous_params, limits, takeoff_land)
-    "MPC_XY_CRUISE": 5.0, "MPC_XY_VEL_MAX": 12.0, "MPC_ACC_HOR": 3.0, "MPC_ACC_HOR_MAX": 5.0,
-    "MPC_JERK_AUTO": 4.0, "MPC_XY_TRAJ_P": 0.5, "MPC_XY_ERR_MAX": 2.0,
-    "MPC_Z_V_AUTO_UP": 3.0, "MPC_Z_V_AUTO_DN": 1.5, "MPC_Z_VEL_MAX_UP": 3.0, "MPC_Z_VEL_MAX_DN": 1.5,
-    "MPC_ACC_UP_MAX": 4.0, "MPC_ACC_DOWN_MAX": 3.0,
-    "MPC_TKO_SPEED": 1.5, "MPC_TKO_RAMP_T": 3.0, "MPC_LAND_SPEED": 0.7, "MPC_LAND_ALT1": 10.0,
-    "MPC_LAND_ALT2": 5.0, "MPC_YAWRAUTO_MAX": 60.0, "MPC_YAW_MODE": 0.0,
-    # position / velocity control
-    "MPC_XY_P": 0.95, "MPC_XY_VEL_P_ACC": 1.8, "MPC_XY_VEL_I_ACC": 0.4, "MPC_XY_VEL_D_ACC": 0.2,
-    "MPC_Z_P": 1.0, "MPC_Z_VEL_P_ACC": 4.0, "MPC_Z_VEL_I_ACC": 2.0, "MPC_Z_VEL_D_ACC": 0.0,
-    "MPC_THR_HOVER": 0.5, "MPC_USE_HTE": 1.0, "MPC_THR_MIN": 0.12, "MPC_THR_MAX": 1.0,
-    "MPC_THR_XY_MARG": 0.3, "MPC_TILTMAX_AIR": 45.0, "MPC_TILTMAX_LND": 12.0, "MPC_VELD_LP": 5.0,
-    # attitude / rate control
-    "MC_ROLL_P": 6.5, "MC_PITCH_P": 6.5, "MC_YAW_P": 2.8, "MC_YAW_WEIGHT": 0.4,
-    "MC_ROLLRATE_MAX": 220.0, "MC_PITCHRATE_MAX": 220.0, "MC_YAWRATE_MAX": 200.0,
-    "MC_ROLLRATE_P": 0.15, "MC_ROLLRATE_I": 0.2, "MC_ROLLRATE_D": 0.003, "MC_ROLLRATE_FF": 0.0,
-    "MC_ROLLRATE_K": 1.0, "MC_RR_INT_LIM": 0.3,
-    "MC_PITCHRATE_P": 0.15, "MC_PITCHRATE_I": 0.2, "MC_PITCHRATE_D": 0.003, "MC_PITCHRATE_FF": 0.0,
-    "MC_PITCHRATE_K": 1.0, "MC_PR_INT_LIM": 0.3,
-    "MC_YAWRATE_P": 0.2, "MC_YAWRATE_I": 0.1, "MC_YAWRATE_D": 0.0, "MC_YAWRATE_FF": 0.0,
-    "MC_YAWRATE_K": 1.0, "MC_YR_INT_LIM": 0.3,
-    "IMU_GYRO_CUTOFF": 40.0, "IMU_DGYRO_CUTOFF": 30.0,
-    # control allocation: 10016_none_iris airframe
-    "CA_ROTOR0_PX": 0.1515, "CA_ROTOR0_PY": 0.245, "CA_ROTOR0_KM": 0.05,
-    "CA_ROTOR1_PX": -0.1515, "CA_ROTOR1_PY": -0.1875, "CA_ROTOR1_KM": 0.05,
-    "CA_ROTOR2_PX": 0.1515, "CA_ROTOR2_PY": -0.245, "CA_ROTOR2_KM": -0.05,
-    "CA_ROTOR3_PX": -0.1515, "CA_ROTOR3_PY": 0.1875, "CA_ROTOR3_KM": -0.05,
-    # navigator, RTL, commander
-    # NAV_ACC_RAD, RTL_RETURN_ALT, RTL_DESCEND_ALT: ROMFS init.d/rc.mc_defaults (every multicopter
-    # airframe, 10016_none_iris included); the parameter defaults (10 m, 60 m, 30 m) are fixed-wing's
-    "NAV_ACC_RAD": 2.0, "NAV_MC_ALT_RAD": 0.8, "MIS_TAKEOFF_ALT": 2.5,
-    "RTL_RETURN_ALT": 30.0, "RTL_DESCEND_ALT": 10.0, "RTL_LAND_DELAY": 0.0, "RTL_MIN_DIST": 10.0,
-    "RTL_CONE_ANG": 45.0,
-    "COM_DISARM_LAND": 2.0, "COM_DISARM_PRFLT": 10.0, "COM_SPOOLUP_TIME": 1.0,
-    "LNDMC_Z_VEL_MAX": 0.5, "LNDMC_XY_VEL_MAX": 1.5, "LNDMC_ROT_MAX": 20.0,
-}
 
 POS_HZ = 50.0
 ATT_HZ = 200.0

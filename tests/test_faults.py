@@ -6,11 +6,14 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
+from urllib.parse import parse_qsl
 
 import pytest
 
 from harness.config import load_scenario
-from harness.flying.launch import InstancePool, parse_spec
+from harness.errors import InputError
+from harness.flying.launch import ControllerSpec, InstancePool, parse_spec
 from harness.model import Input, Mission, MissionItem, Status
 from harness.flying.run import RunOptions, fly_one
 from harness.flying.watchdog import Fence
@@ -22,19 +25,29 @@ MISSION = SMOKE.mission("smoke")
 POOL = InstancePool(start=380, count=20)
 
 
-def fly(spec: str, tmp_path, fence=None, mission=MISSION):
+def fly(spec: str | ControllerSpec, tmp_path, fence=None, mission=MISSION):
     opts = RunOptions(budgets=SMOKE.budgets.to_watchdog(mission, SMOKE.home), energy=SMOKE.energy,
                       fence=fence or SMOKE.fence.to_watchdog())
-    return fly_one(parse_spec(spec), Input(mission), SMOKE.home, opts, str(tmp_path), POOL.take()).result
+    spec = parse_spec(spec) if isinstance(spec, str) else spec
+    return fly_one(spec, Input(mission), SMOKE.home, opts, str(tmp_path), POOL.take()).result
+
+
+def fault(text: str) -> ControllerSpec:
+    """A built-in with a tuning its real counterpart would refuse (so parse_spec refuses it too): a fault
+    injected on purpose, past the SPEC check; the built-in's process takes any value PARAM_SET could."""
+    body, _, query = text.partition("?")
+    with pytest.raises(InputError, match="is outside its range"):
+        parse_spec(text)
+    return replace(parse_spec(body), params=tuple((k, float(v)) for k, v in parse_qsl(query)), text=text)
 
 
 def test_unstable_tuning_flips_and_is_crashed(tmp_path):
-    r = fly("builtin:arducopter?ATC_RAT_RLL_P=-0.2&ATC_RAT_RLL_I=0&ATC_RAT_RLL_D=0", tmp_path)
+    r = fly(fault("builtin:arducopter?ATC_RAT_RLL_P=-0.2&ATC_RAT_RLL_I=0&ATC_RAT_RLL_D=0"), tmp_path)
     assert r.status is Status.CRASHED and "tilt" in r.reason, r.reason
 
 
 def test_hard_landing_is_crashed(tmp_path):
-    r = fly("builtin:px4?MPC_LAND_SPEED=6&MPC_Z_VEL_MAX_DN=6&MPC_LAND_ALT1=2&MPC_LAND_ALT2=1", tmp_path)
+    r = fly(fault("builtin:px4?MPC_LAND_SPEED=6&MPC_Z_VEL_MAX_DN=6&MPC_LAND_ALT1=2&MPC_LAND_ALT2=1"), tmp_path)
     assert r.status is Status.CRASHED and "impact" in r.reason, r.reason
 
 

@@ -187,7 +187,7 @@ def test_builtins_against_themselves_agree_and_resume_flies_nothing_twice(tmp_pa
 
 def test_a_retuned_px4_like_shows_in_b_only_and_the_ranks_over_sampled_inputs(tmp_path):
     r = _fidelity(tmp_path, "--scenario", "scenarios/paper.yaml", "--sample", "3", "--seed", "1",
-                  "--real-a", "builtin:arducopter", "--real-b", "builtin:px4?MPC_XY_CRUISE=2&MPC_Z_V_AUTO_UP=1.5",
+                  "--real-a", "builtin:arducopter", "--real-b", "builtin:px4?MPC_XY_CRUISE=3&MPC_Z_V_AUTO_UP=1.5",
                   "--repeats", "1")
     assert r.returncode == 0, r.stderr[-3000:]
     d = json.loads(r.stdout)

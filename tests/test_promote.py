@@ -37,7 +37,7 @@ REPO = Path(__file__).resolve().parents[1]
 CPSDIFF = [sys.executable, "-m", "harness.cli"]
 BASE = "470"
 REAL_BASE = "230"
-SLOW_B = "builtin:px4?MPC_XY_CRUISE=2"
+SLOW_B = "builtin:px4?MPC_XY_CRUISE=3"          # the slowest cruise PX4 takes (3..20 m/s)
 ARDUCOPTER, PX4 = real_autopilot("arducopter"), real_autopilot("px4")
 need_real = pytest.mark.skipif(not (ARDUCOPTER and PX4), reason=ENABLE_HINT)
 
@@ -168,7 +168,7 @@ def test_scenario_promote_section_and_cpsdiff_promote_on_an_existing_campaign(tm
     assert p["a"] == "builtin:arducopter" and p["b"] == SLOW_B and p["repeats"] == 1
 
     # cpsdiff promote on the same campaign, to another pair: the top 2, twice each; then again: nothing flown
-    other = "builtin:px4?MPC_XY_CRUISE=3"
+    other = "builtin:px4?MPC_XY_CRUISE=4"
     pr = _cli("promote", str(db), "--a", "builtin:arducopter", "--b", other, "--top", "2", "--repeats", "2",
               "--workers", "2", "--instance-base", BASE, "--json")
     assert pr.returncode == 0, pr.stderr[-3000:]

@@ -34,7 +34,7 @@ from harness.config import load_scenario
 from harness.families.arducopter import ARDUPILOT
 from harness.families.px4 import PX4 as PX4_DIALECT
 from harness.errors import InputError
-from harness.flying.launch import InstancePool, parse_spec
+from harness.flying.launch import ControllerSpec, InstancePool, parse_spec
 from harness.model import Command, Input, MissionItem, Status
 from tests.support import ENABLE_HINT, REPO, real_autopilot, real_processes
 
@@ -439,17 +439,23 @@ def test_stale_px4_socket_is_removed_and_a_live_one_marks_the_instance_busy(tmp_
 
 
 # ---------------------------------------------------------------------- parameters that never took
-def _fly_smoke(spec_text: str, tmp_path, instance: int):
+def _fly_smoke(spec: str | ControllerSpec, tmp_path, instance: int):
     from harness.flying.run import RunOptions, fly_one
 
     mission = SMOKE.mission("smoke")
     opts = RunOptions(budgets=SMOKE.budgets.to_watchdog(mission, SMOKE.home), energy=SMOKE.energy,
                       fence=SMOKE.fence.to_watchdog())
-    return fly_one(parse_spec(spec_text), Input(mission), SMOKE.home, opts, str(tmp_path), instance).result
+    spec = parse_spec(spec) if isinstance(spec, str) else spec
+    return fly_one(spec, Input(mission), SMOKE.home, opts, str(tmp_path), instance).result
 
 
 def test_a_builtin_parameter_it_does_not_know_is_rejected_naming_it(tmp_path):
-    r = _fly_smoke("builtin:arducopter?NO_SUCH_PARAM=5", tmp_path, 233)
+    # the SPEC check refuses it before anything starts; a spec built past that check is rejected at start
+    with pytest.raises(InputError, match="unknown parameter NO_SUCH_PARAM for the built-in arducopter"):
+        parse_spec("builtin:arducopter?NO_SUCH_PARAM=5")
+    from dataclasses import replace
+
+    r = _fly_smoke(replace(parse_spec("builtin:arducopter"), params=(("NO_SUCH_PARAM", 5.0),)), tmp_path, 233)
     assert r.status is Status.REJECTED and "NO_SUCH_PARAM" in r.reason, (r.status, r.reason)
 
 
