@@ -21,6 +21,8 @@ MAX_WIND_MPS = 30.0          # steady wind and gust peak (m/s): far beyond what 
 MAX_GUST_S = 600.0           # the longest gust
 MAX_GUST_START_S = 86400.0   # a gust starts within a day of the flight's start
 SEED_END = 2 ** 63           # seeds are whole numbers 0 .. 2**63 - 1 (a signed 64-bit integer everywhere)
+PORT_MAX = 65535             # UDP and TCP port numbers are 16 bits
+MAX_INSTANCE = 500           # SITL instance numbers 0..500 (sitl/ports.py, the bridge's --instance): every port fits
 
 T = TypeVar("T")
 
@@ -80,6 +82,25 @@ def seed_problem(seed: object) -> str | None:
         return f"{seed} is negative (a seed is a whole number 0 .. 2**63 - 1)"
     if seed >= SEED_END:
         return f"{shown(seed)} is too large (a seed is a whole number 0 .. 2**63 - 1)"
+    return None
+
+
+def port_problem(port: object, zero: bool = False) -> str | None:
+    """Why `port` is not a port number (1..65535; 0 too when `zero`: a listener the OS gives a free port), or None."""
+    if isinstance(port, bool) or not isinstance(port, int):
+        return f"expected a port number, got {shown(port)}"
+    lo = 0 if zero else 1
+    if not lo <= port <= PORT_MAX:
+        return f"{shown(port)} is not a port number ({lo}..{PORT_MAX})"
+    return None
+
+
+def instance_problem(instance: object) -> str | None:
+    """Why `instance` is not a SITL instance number (0..MAX_INSTANCE: each port is a base + a multiple of it), or None."""
+    if isinstance(instance, bool) or not isinstance(instance, int):
+        return f"expected a whole number, got {shown(instance)}"
+    if not 0 <= instance <= MAX_INSTANCE:
+        return f"{shown(instance)} is outside 0..{MAX_INSTANCE} (the ports are base + a multiple of the instance)"
     return None
 
 
@@ -144,11 +165,18 @@ def _argument(parse: Callable[[str], T]) -> Callable[[str], T]:
 
 
 def process_problem(a: argparse.Namespace) -> str | None:
-    """Why the parsed --seed or --speedup of a vehicle process cannot be used (`--flag: problem`), or None.
+    """Why the parsed --seed, --speedup, --instance or --port of a vehicle process cannot be used
+    (`--flag: problem`), or None.
 
     For the commands whose options are defined elsewhere (sitl/cli.py, aircraft/bridge.py): checked
-    before the process starts.
+    before the process starts (--gcs and --gate check their own port where they are parsed).
     """
+    instance = getattr(a, "instance", None)
+    if instance is not None and (why := instance_problem(instance)):
+        return f"--instance: {why}"
+    port = getattr(a, "port", None)
+    if port is not None and (why := port_problem(port, zero=True)):
+        return f"--port: {why}"
     seed = getattr(a, "seed", None)
     if seed is not None and (why := seed_problem(seed)):
         return f"--seed: {why}"

@@ -24,6 +24,8 @@ import math
 import select
 import socket
 
+from aircraft.cli_args import port_problem
+
 EPS_S = 1e-9
 REPEAT_S = 0.2         # while holding, say so again this often (a lost datagram never deadlocks)
 
@@ -33,9 +35,12 @@ def parse_address(text: str) -> tuple[str, int]:
     host, sep, port = text.rpartition(":")
     if not sep or not host:
         raise ValueError(f"--gate {text!r}: expected HOST:PORT")
-    p = int(port)
-    if not 0 < p < 65536:
-        raise ValueError(f"--gate {text!r}: port out of range")
+    try:
+        p = int(port)
+    except ValueError:
+        raise ValueError(f"--gate {text!r}: expected HOST:PORT, the port a number") from None
+    if why := port_problem(p):
+        raise ValueError(f"--gate {text!r}: port {why}")
     return host, p
 
 

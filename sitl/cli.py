@@ -4,18 +4,21 @@ from __future__ import annotations
 import argparse
 import sys
 
-from aircraft.cli_args import add_environment_arguments, environment_from_args
+from aircraft.cli_args import add_environment_arguments, environment_from_args, port_problem
 
 
 def parse_endpoint(text: str) -> tuple[str, int]:
-    """udp:HOST:PORT -> (host, port)."""
+    """udp:HOST:PORT -> (host, port), the port a port number (1..65535)."""
     parts = text.split(":")
     if len(parts) != 3 or parts[0] != "udp":
         raise argparse.ArgumentTypeError(f"--gcs: expected udp:HOST:PORT, got {text!r}")
     try:
-        return parts[1], int(parts[2])
+        port = int(parts[2])
     except ValueError:
         raise argparse.ArgumentTypeError(f"--gcs: bad port in {text!r}") from None
+    if why := port_problem(port):
+        raise argparse.ArgumentTypeError(f"--gcs: {text!r}: port {why}")
+    return parts[1], port
 
 
 def parse_param(text: str) -> tuple[str, float]:
@@ -65,8 +68,13 @@ def options_from_args(a: argparse.Namespace):
 
 def run(a: argparse.Namespace) -> int:
     """Start the process and serve until SIGINT/SIGTERM."""
+    from sitl.parameters import table
     from sitl.process import SitlProcess
 
+    for name, value in a.param:          # a name it does not have, a value no float32 holds: before anything starts
+        if why := table(a.autopilot).held_problem(name, value):
+            print(f"cpsdiff sitl: error: --param: {why}", file=sys.stderr)
+            return 2
     try:
         proc = SitlProcess(options_from_args(a))
     except (ValueError, OSError) as exc:
