@@ -24,7 +24,7 @@ import yaml
 from aircraft.cli_args import MAX_GUST_S, MAX_GUST_START_S, MAX_WIND_MPS, home_problem, seed_problem, shown
 from aircraft.geo import Home, geodetic_from_ned
 from harness.station.energy import EnergyModel
-from harness.errors import InputError, parse_failure
+from harness.errors import InputError, parse_failure, read_input_text
 from harness.model import Command, Mission, MissionItem
 
 if typing.TYPE_CHECKING:  # heavy run-time modules, imported only where converted
@@ -446,6 +446,24 @@ def _step_field(steps: typing.Sequence[Step], problem: MissionProblem) -> str:
 
 
 # -- the search space ----------------------------------------------------------------------------
+# The longest mission a search space may generate (items, takeoffs and landings included). The search
+# works on a vector of about five genes per item (harness/campaigns/space.py), which CMA-ES squares and adaptive
+# random search compares against every input it has flown; a 100-item mission in a fence of tens
+# of metres already flies for many minutes of simulation; and the real autopilots take a few
+# hundred items at most (PX4's dataman and ArduCopter's storage on small boards; the built-ins hold
+# MAX_ITEMS). 100 is ten times the paper's longest grammar and leaves both well inside those limits;
+# a larger grammar is accepted by nothing and would make every evaluation of the search crawl.
+MAX_GRAMMAR_LENGTH = 100
+
+
+def _length_problem(length: int) -> str | None:
+    """Why a grammar's mission length (items) is more than a search generates, or None."""
+    if length > MAX_GRAMMAR_LENGTH:
+        return (f"{length} is above {MAX_GRAMMAR_LENGTH}, the longest mission a search space generates "
+                "(the autopilots take a few hundred items at most; see harness/config.py MAX_GRAMMAR_LENGTH)")
+    return None
+
+
 def _paper_positions() -> tuple[tuple[str, ...], ...]:
     return (("TAKEOFF",),) + (("WAYPOINT", "LOITER_TIME"),) * 4 + (("LAND",),)
 
@@ -460,6 +478,8 @@ class FixedGrammar:
     def __post_init__(self) -> None:
         if len(self.positions) < 2:
             raise FieldError("positions", "needs at least two positions (TAKEOFF ... LAND)")
+        if why := _length_problem(len(self.positions)):
+            raise FieldError("positions", why)
         norm = []
         for i, choices in enumerate(self.positions):
             if not choices:
@@ -513,6 +533,8 @@ class StateMachineGrammar:
             raise FieldError("min_length", f"must be at least 2 (TAKEOFF, LAND), got {self.min_length}")
         if self.max_length < self.min_length:
             raise FieldError("max_length", f"{self.max_length} is below min_length {self.min_length}")
+        if why := _length_problem(self.max_length):
+            raise FieldError("max_length", why)
         norm = {}
         for key, w in self.weights.items():
             k = key.upper()
@@ -677,6 +699,26 @@ class SearchDefaults:
             raise FieldError("seed", why)
 
 
+# A scenario's name: a plain word that is safe as a file name, since it names the default store
+# results/<name>-<algorithm>.db (harness/campaigns/store.py default_store): no folder, no `..`.
+_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}")
+
+
+def name_problem(name: str) -> str | None:
+    """Why `name` is not a scenario name (empty, or a plain file-name-safe word), or None."""
+    if name == "" or _NAME.fullmatch(name):
+        return None
+    return (f"{_show(name)} is not a plain name: letters, digits, '_', '-' and '.' (not first), at most 64 "
+            "characters (it names the default store results/<name>-<algorithm>.db)")
+
+
+def default_name(source: str) -> str:
+    """The name of a scenario whose file gives none: its file's stem, every run of other characters a '-'."""
+    if not source or source.startswith("<"):
+        return ""
+    return re.sub(r"[^A-Za-z0-9_.-]+", "-", Path(source).stem).strip(".-")[:64]
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A whole scenario file. Every default lives here and in the section classes above."""
@@ -695,6 +737,8 @@ class Scenario:
     text: str = _no_yaml("")  # the file's text (stored with each campaign)
 
     def __post_init__(self) -> None:
+        if why := name_problem(self.name):
+            raise FieldError("name", why)
         if why := seed_problem(self.seed):
             raise FieldError("seed", why)
         for name, steps in self.missions.items():
@@ -742,8 +786,13 @@ class _UniqueKeyLoader(yaml.SafeLoader):
 
 
 def _construct_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
+    """A mapping whose keys are plain values, each given once (a ConstructorError with the key's line otherwise)."""
     seen: dict[Any, Any] = {}
     for key_node, _ in node.value:
+        if isinstance(key_node, yaml.CollectionNode):      # `? [a, b]` or `{[1, 2]: 3}`: no field is named so
+            what = "a list" if isinstance(key_node, yaml.SequenceNode) else "a mapping"
+            raise yaml.constructor.ConstructorError(None, None, f"a key must be a name, not {what}",
+                                                    key_node.start_mark)
         key = loader.construct_object(key_node, deep=deep)
         if key in seen:
             raise yaml.constructor.ConstructorError(None, None, f"duplicate key {key!r}", key_node.start_mark)
@@ -1008,7 +1057,7 @@ def scenario_from_dict(data: Any, source: str = "<scenario>", text: str = "") ->
     if not isinstance(data, dict):
         raise InputError.at(source, "", "a scenario file must be a mapping of sections")
     data = dict(data)
-    data.setdefault("name", Path(source).stem if source and not source.startswith("<") else "")
+    data.setdefault("name", default_name(source))
     try:
         sc = _decode(Scenario, data, "")
     except _Bad as bad:
@@ -1042,10 +1091,7 @@ def load_scenario(path: str | PathLike[str], controllers: dict[str, str] | None 
     confirmation fly the same programs) says so: `cpsdiff search --a/--b`.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError.at(path, "", f"cannot read scenario: {exc.__class__.__name__}: {exc}") from None
+    text = read_input_text(path)          # a regular file of a sane size (a FIFO or /dev/zero is refused)
     if controllers:
         text = with_controllers(text, controllers, str(path))
     return load_scenario_text(text, str(path))

@@ -581,13 +581,18 @@ def cli_main(args: argparse.Namespace) -> int:
     line); a disk that fills during the campaign ends it with one line saying so: every evaluation
     stored before is kept, and --resume goes on from there.
     """
-    from aircraft.cli_args import seed_problem
+    from aircraft.cli_args import MAX_INSTANCE, seed_problem
     from harness.campaigns import search
     from harness.config import load_scenario
-    from harness.errors import disk_full
-    from harness.campaigns.store import store_path_problem
+    from harness.errors import check_counts, disk_full
+    from harness.campaigns.store import default_store, store_path_problem
+    from harness.flying.launch import parse_spec
 
+    check_counts(args, {"iterations": (1, None), "workers": (1, None), "instance_base": (0, MAX_INSTANCE),
+                        "instances_per_worker": (2, None), "promote_top": (0, None), "promote_repeats": (1, None)})
     override = {k: v for k, v in (("a", getattr(args, "spec_a", None)), ("b", getattr(args, "spec_b", None))) if v}
+    for side, spec in override.items():            # named by its flag, not by the scenario field it replaces
+        parse_spec(spec, f"--{side}")
     scenario = load_scenario(args.scenario, override or None)
     if scenario.space is None:
         raise InputError.at(args.scenario, "space", "missing: cpsdiff search needs an input space (see docs/scenarios.md)")
@@ -604,14 +609,8 @@ def cli_main(args: argparse.Namespace) -> int:
                   "ray_options": {"cpus_per_task": args.ray_cpus_per_task, "logs": args.ray_logs}}
     elif getattr(args, "ray_address", None):
         raise InputError("--ray-address: only with --executor ray")
-    if args.iterations is not None and args.iterations < 1:
-        raise InputError(f"--iterations: must be at least 1, got {args.iterations}")
-    if args.instance_base < 0:
-        raise InputError(f"--instance-base: must be 0 or more, got {args.instance_base}")
     per_worker = getattr(args, "instances_per_worker", None)
-    if per_worker is not None and per_worker < 2:
-        raise InputError(f"--instances-per-worker: must be at least 2 (a paired run flies two), got {per_worker}")
-    db = args.db or absolute(os.path.join("results", f"{scenario.name or 'scenario'}-{algorithm}.db"))
+    db = args.db or default_store(scenario.name, algorithm)
     if why := store_path_problem(db):           # before anything is created or started
         raise InputError(f"--db {db}: {why}")
     params = parse_params(args.param)

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
-from harness.errors import InputError
+from harness.errors import InputError, check_counts, input_file_problem
 from harness.model import pair_status
 from harness.paths import absolute
 
@@ -212,6 +212,8 @@ def check_store_path(db: Path) -> None:
         raise InputError.at(db, "", "no such results store")
     if db.is_dir():
         raise InputError.at(db, "", "is a folder, not a results store")
+    if why := input_file_problem(db, max_bytes=None):       # a FIFO would block the read below
+        raise InputError.at(db, "", why)
     try:
         with open(db, "rb") as f:
             head = f.read(16)
@@ -242,15 +244,16 @@ def search_campaigns(store, key: str | None) -> list:
 
 def campaigns_of_args(args: argparse.Namespace) -> tuple[Path, list]:
     """The store and its campaigns that `cpsdiff confirm` / `cpsdiff promote` work on, after checking
-    --workers, --instance-base and the store (InputError naming the flag or the file)."""
+    their counts (--top-k / --top, --repeats, --workers, --instance-base) and the store (InputError
+    naming the flag or the file)."""
+    from aircraft.cli_args import MAX_INSTANCE
     from harness.campaigns.store import Store
+
+    check_counts(args, {"top_k": (0, None), "top": (0, None), "repeats": (1, None), "workers": (1, None),
+                        "instance_base": (0, MAX_INSTANCE)})
 
     db = Path(args.db)
     check_store_path(db)
-    if args.workers < 1:
-        raise InputError(f"--workers: must be at least 1, got {args.workers}")
-    if args.instance_base < 0:
-        raise InputError(f"--instance-base: must be 0 or more, got {args.instance_base}")
     with Store(db) as store:
         camps = search_campaigns(store, args.campaign)
     if not camps:

@@ -708,13 +708,16 @@ def collect_inputs(args: argparse.Namespace):
 
 def cli_main(args: argparse.Namespace) -> int:
     """`cpsdiff fidelity`."""
+    from aircraft.cli_args import MAX_INSTANCE
     from harness.campaigns.campaign import auto_workers
+    from harness.campaigns.store import default_store
+    from harness.errors import check_counts
 
-    if args.instance_base < 0:
-        raise InputError(f"--instance-base: must be 0 or more, got {args.instance_base}")
+    check_counts(args, {"sample": (0, None), "repeats": (1, None), "workers": (1, None),
+                        "instance_base": (0, MAX_INSTANCE)})
     scenario, inputs = collect_inputs(args)
     workers = auto_workers(scenario) if args.workers is None else args.workers
-    db = args.db or absolute(str(Path("results") / f"{scenario.name or 'scenario'}-fidelity.db"))
+    db = args.db or default_store(scenario.name, "fidelity")
     params = {"missions": args.mission, "sample": args.sample, "seed": args.seed, "space": args.space,
               "from_db": args.from_db, "campaign": args.campaign, "repeats": args.repeats}
     try:

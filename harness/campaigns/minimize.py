@@ -374,6 +374,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def cli_main(args: argparse.Namespace) -> int:
     """`cpsdiff minimize`."""
+    from aircraft.cli_args import MAX_INSTANCE
+    from harness.errors import check_counts
+
+    check_counts(args, {"instance_base": (0, MAX_INSTANCE)})
+
     def log(msg: str) -> None:
         print(msg, file=sys.stderr if args.json else sys.stdout, flush=True)
 

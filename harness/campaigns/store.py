@@ -243,6 +243,21 @@ def _now() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="seconds")
 
 
+RESULTS = "results"      # the folder (in the folder a command starts in) default stores go to
+
+
+def default_store(scenario_name: str, what: str) -> str:
+    """The default store of a scenario's campaign (`what`: the algorithm) or study ("fidelity"):
+    results/<scenario>-<what>.db, absolute; InputError naming `name` if it would lie anywhere else
+    (a scenario's name is a plain word, harness/config.py name_problem, so it never does)."""
+    folder = os.path.abspath(RESULTS)
+    path = os.path.abspath(os.path.join(folder, f"{scenario_name or 'scenario'}-{what}.db"))
+    if os.path.dirname(path) != folder:
+        raise InputError(f"name: {scenario_name!r}: the default store {path} would be outside {folder}/ "
+                         "(give the scenario a plain name, or --db)")
+    return path
+
+
 def store_path_problem(path: str | PathLike[str]) -> str | None:
     """Why a results store cannot be opened or created at `path`, or None; nothing is created.
 

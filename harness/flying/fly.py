@@ -46,10 +46,12 @@ def _numbers(text: str, flag: str, parse: Callable[[str], list[float]]) -> list[
 
 
 def check_arguments(args: argparse.Namespace) -> None:
-    """InputError (one line naming the flag) for a --seed, --speedup or --out that cannot be used,
-    before anything is loaded or started (resolve_input checks --wind and --gust)."""
+    """InputError (one line naming the flag) for a --repeats, --seed, --speedup or --out that cannot be
+    used, before anything is loaded or started (resolve_input checks --wind and --gust)."""
     from aircraft.cli_args import seed_problem, speedup_problem
-    from harness.errors import path_problem
+    from harness.errors import check_counts, path_problem
+
+    check_counts(args, {"repeats": (1, None)})
 
     seed = getattr(args, "seed", None)
     if seed is not None and (why := seed_problem(seed)):
@@ -107,9 +109,7 @@ def run(args: argparse.Namespace) -> int:
     spec_a = parse_spec(args.spec_a or scenario.controllers.a, "--a" if args.spec_a else f"{scenario.source}: controllers.a")
     spec_b = parse_spec(args.spec_b or scenario.controllers.b, "--b" if args.spec_b else f"{scenario.source}: controllers.b")
     out = args.out or absolute(os.path.join("runs", time.strftime("fly-%Y%m%d-%H%M%S")))
-    repeats = int(getattr(args, "repeats", 1) or 1)
-    if repeats < 1:
-        raise InputError(f"--repeats: must be at least 1, got {repeats}")
+    repeats = 1 if getattr(args, "repeats", None) is None else args.repeats    # checked: at least 1
     if repeats > 1 and args.viz:
         raise InputError("--repeats: one flight at a time with --viz")
     opts = RunOptions(budgets=scenario.budgets.to_watchdog(inp.mission, scenario.home), energy=scenario.energy,

@@ -21,7 +21,7 @@ from typing import Any, Callable
 
 from aircraft.cli_args import home_problem, shown
 from harness.config import MAX_ALT_M, POSITIONAL, MissionProblem, command_problem, mission_problem
-from harness.errors import InputError, parse_failure
+from harness.errors import InputError, parse_failure, read_input_text
 from harness.model import Command, Home, Mission, MissionItem
 
 WPL_HEADER = "QGC WPL 110"
@@ -123,10 +123,7 @@ def load_waypoints(path: str | PathLike[str], max_alt_m: float | None = MAX_ALT_
     fence checks it); an error names the item's line and column.
     """
     path = Path(path)
-    try:
-        lines = path.read_text(encoding="utf-8").splitlines()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError.at(path, "", f"cannot read: {exc}") from None
+    lines = read_input_text(path).splitlines()      # a regular file of a sane size (not a FIFO, /dev/zero)
     if not lines or lines[0].strip() != WPL_HEADER:
         got = lines[0].strip()[:40] if lines else ""
         raise InputError.at(path, "header", f"expected {WPL_HEADER!r}, got {got!r}", line=1)
@@ -264,12 +261,11 @@ def load_plan(path: str | PathLike[str], max_alt_m: float | None = MAX_ALT_M) ->
     """
     path = Path(path)
     deep = "nested too deeply (arrays or objects about 1000 levels deep)"
+    text = read_input_text(path)                    # a regular file of a sane size (not a FIFO, /dev/zero)
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        doc = json.loads(text)
     except json.JSONDecodeError as exc:
         raise InputError.at(path, "json", exc.msg, line=exc.lineno) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError.at(path, "", f"cannot read: {exc}") from None
     except RecursionError:
         raise InputError.at(path, "json", deep) from None
     except ValueError as exc:            # json's int(): a number of more than 4300 digits
