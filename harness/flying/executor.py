@@ -10,6 +10,9 @@ Evaluation with status error / died on both sides and the reason, so the campaig
 goes on. Algorithms never see executors, so a RayExecutor (issue 8) is one more subclass: each job
 is a task calling `FlightSetup.fly(job, pool)` on a worker with its own InstancePool range.
 
+A full disk is the exception: nothing more can be stored, so it ends the map (harness/cli.py
+prints one line), where any other failure of a job is recorded and the campaign goes on.
+
 * `SerialExecutor(evaluate)`: in this process, one job at a time; `evaluate(job) -> Evaluation`.
   For tests with a synthetic objective, and for embedding.
 * `LocalExecutor(workers, setup)`: a process pool on this machine. Worker w flies with SITL
@@ -31,6 +34,7 @@ from dataclasses import dataclass
 from typing import Callable, Iterable, Iterator
 
 from aircraft.geo import Home
+from harness.errors import disk_full
 from harness.station.energy import EnergyModel
 from harness.flying.launch import ControllerSpec, InstancePool
 from harness.model import Evaluation, Input, RunResult, Status
@@ -133,6 +137,8 @@ class SerialExecutor(Executor):
             try:
                 ev = self.evaluate(job)
             except Exception as exc:  # noqa: BLE001 - recorded, the campaign goes on
+                if disk_full(exc):            # nothing more can be stored: the campaign ends (one line)
+                    raise
                 ev = failed_evaluation(job, Status.ERROR, f"{type(exc).__name__}: {exc}", time.monotonic() - t0)
             yield job, ev
 
@@ -208,6 +214,8 @@ def _worker_fly(setup: FlightSetup, job: Job) -> Evaluation:
         # its processes (anything left is killed); there is nobody to report to, so end this worker.
         _exit_now()
     except Exception as exc:  # noqa: BLE001 - recorded, the campaign goes on
+        if disk_full(exc):                   # not the flight's fault: the campaign stops (LocalExecutor.map)
+            raise
         return failed_evaluation(job, Status.ERROR, f"{type(exc).__name__}: {exc}", time.monotonic() - t0,
                                  setup.seed)
     finally:
@@ -270,6 +278,8 @@ class LocalExecutor(Executor):
                             todo.append(job)
                         continue
                     except Exception as exc:  # noqa: BLE001
+                        if disk_full(exc):    # a worker could not write its flight's logs: the campaign ends
+                            raise
                         ev = failed_evaluation(job, Status.ERROR, f"{type(exc).__name__}: {exc}",
                                                seed=self.setup.seed)
                     yield job, ev

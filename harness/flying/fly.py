@@ -228,8 +228,11 @@ def format_table(ev: Evaluation, name: str, logs: str) -> str:
 
 
 def cli_main(args: argparse.Namespace) -> int:
+    from harness.errors import disk_full_names
+
     try:
-        return run(args)
+        with disk_full_names(getattr(args, "out", None) or "runs"):   # a disk that fills while flying: named
+            return run(args)
     except InputError:
         raise
     except KeyboardInterrupt:

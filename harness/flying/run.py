@@ -183,11 +183,16 @@ def fly_pair(inp: Input, home: Home, a: ControllerSpec, b: ControllerSpec, opts:
     ia, ib = pool.take(), pool.take()
 
     done = {"a": threading.Event(), "b": threading.Event()}
+    failed: dict[str, BaseException] = {}
 
     def worker(side: str, spec: ControllerSpec, instance: int, listener) -> None:
+        """Fly one side; what it raises (a full disk writing its logs) is carried to the caller, not printed."""
         try:
             flights[side] = fly_one(spec, inp, home, opts, os.path.join(log_dir, side), instance, stop, listener,
                                     pool=pool, warm=warm)
+        except BaseException as exc:     # raised again below, in the caller's thread; the pair has no result
+            failed[side] = exc
+            stop.set()                   # so the other side ends now too (its fly_one stops its processes)
         finally:
             done[side].set()
 
@@ -212,6 +217,9 @@ def fly_pair(inp: Input, home: Home, a: ControllerSpec, b: ControllerSpec, opts:
                 except KeyboardInterrupt:
                     continue
         raise
+    for side in ("a", "b"):
+        if side in failed:
+            raise failed[side]
     ev = Evaluation(inp, flights["a"].result, flights["b"].result, seed=opts.seed,
                     wall_s=time.monotonic() - t0)
     return ev, flights["a"], flights["b"]
