@@ -22,18 +22,19 @@ import os
 import shutil
 import signal
 import sqlite3
+import stat
 import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable
 
 import pytest
 
 from harness.station.missionfile import plan_document
-from harness.model import Command, Evaluation, Home, Mission, MissionItem, RunResult, Status
+from harness.model import Command, Evaluation, Home, Input, Mission, MissionItem, RunResult, Status
 from tests.support import sitl_processes
 
 REPO = Path(__file__).resolve().parents[1]
@@ -84,13 +85,21 @@ def probe(tmp_path_factory) -> Path:
 
 
 def snapshot(folder: Path) -> dict[str, tuple]:
-    """Every file and folder under `folder`: kind, size and content hash."""
+    """Every file and folder under `folder`: kind, size and content hash (a symlink's target, a FIFO's
+    or device's kind: nothing is read through them, so a FIFO cannot block the snapshot)."""
     out: dict[str, tuple] = {}
     for root, dirs, files in os.walk(folder):
         for d in dirs:
             out[os.path.relpath(os.path.join(root, d), folder)] = ("dir",)
         for f in files:
             p = os.path.join(root, f)
+            mode = os.lstat(p).st_mode
+            if stat.S_ISLNK(mode):
+                out[os.path.relpath(p, folder)] = ("link", os.readlink(p))
+                continue
+            if not stat.S_ISREG(mode):
+                out[os.path.relpath(p, folder)] = ("special", stat.S_IFMT(mode))
+                continue
             try:
                 data = Path(p).read_bytes()
             except OSError:
@@ -284,6 +293,68 @@ VALUES = [
     ("physics-seed-2**63", PHYSICS + ["--seed", BIG_SEED], ("--seed: 9223372036854775808 is too large",)),
     ("search-seed-negative", ["search", "--scenario", PAPER, "--seed", "-5"], ("--seed: -5 is negative",)),
     ("search-seed-2**63", ["search", "--scenario", PAPER, "--seed", BIG_SEED], ("--seed: 9223372036854775808 is too large",)),
+    # port numbers (issue 24 item 5, class 3)
+    ("sitl-gcs-port-70000", SITL + ["--gcs", "udp:127.0.0.1:70000"],
+     ("--gcs: 'udp:127.0.0.1:70000': port 70000 is not a port number (1..65535)",)),
+    ("sitl-gcs-port-negative", SITL + ["--gcs", "udp:127.0.0.1:-1"], ("--gcs: 'udp:127.0.0.1:-1': port -1 is not",)),
+    ("sitl-instance-10000", SITL + ["--instance", "10000"], ("--instance: 10000 is outside 0..500",)),
+    ("sitl-instance-negative", SITL + ["--instance", "-1"], ("--instance: -1 is outside 0..500",)),
+    ("physics-port-70000", PHYSICS + ["--port", "70000"], ("--port: 70000 is not a port number (0..65535)",)),
+    ("physics-port-negative", PHYSICS + ["--port", "-3"], ("--port: -3 is not a port number",)),
+    ("physics-instance-9999", PHYSICS + ["--instance", "9999"], ("--instance: 9999 is outside 0..500",)),
+    ("physics-gate-port-70000", PHYSICS + ["--gate", "127.0.0.1:70000"],
+     ("--gate '127.0.0.1:70000': port 70000 is not a port number",)),
+    ("physics-gate-port-text", PHYSICS + ["--gate", "127.0.0.1:abc"], ("--gate '127.0.0.1:abc': expected HOST:PORT",)),
+    # built-in parameters the real autopilot refuses (class 7)
+    ("sitl-param-unknown", SITL + ["--param", "NOPE=3"], ("--param: unknown parameter NOPE for the built-in px4",)),
+    ("sitl-param-1e39", SITL + ["--param", "MPC_XY_CRUISE=1e39"],
+     ("--param: parameter MPC_XY_CRUISE=1e+39 is too large for a MAVLink parameter",)),
+    ("fly-px4-cruise-negative", FLY + ["--a", "builtin:px4?MPC_XY_CRUISE=-5"],
+     ("--a: parameter MPC_XY_CRUISE=-5 is outside its range 3..20 m/s (PX4 main 02e73e3b",)),
+    ("fly-px4-cruise-0", FLY + ["--b", "builtin:px4?MPC_XY_CRUISE=0"], ("--b: parameter MPC_XY_CRUISE=0 is outside its range 3..20",)),
+    ("fly-arducopter-speed-negative", FLY + ["--a", "builtin:arducopter?WPNAV_SPEED=-500"],
+     ("--a: parameter WPNAV_SPEED=-500 is outside its range 10..2000 cm/s (ArduCopter's documented @Range)",)),
+    ("fly-arducopter-renamed", FLY + ["--a", "builtin:arducopter?WP_SPD=50"], ("--a: parameter WP_SPD=50 is outside its range 0.1..20 m/s",)),
+    ("fly-px4-enumeration", FLY + ["--b", "builtin:px4?RTL_CONE_ANG=30"], ("--b: parameter RTL_CONE_ANG=30 is not one of 0, 25, 45",)),
+    ("fly-arducopter-bitmask-fraction", FLY + ["--a", "builtin:arducopter?MIS_OPTIONS=1.5"],
+     ("--a: parameter MIS_OPTIONS=1.5 must be a whole number",)),
+    ("fly-builtin-unknown", FLY + ["--a", "builtin:px4?MPC_XY_CRUIS=8"],
+     ("--a: unknown parameter MPC_XY_CRUIS for the built-in px4 (did you mean MPC_XY_CRUISE?)",)),
+    ("fly-builtin-1e39", FLY + ["--b", "builtin:px4?MPC_XY_CRUISE=1e39"],
+     ("--b: parameter MPC_XY_CRUISE=1e39 is too large for a MAVLink parameter (a float32",)),
+    ("fly-real-1e39", FLY + ["--b", "px4:/nonexistent/px4?MPC_XY_CRUISE=1e39"], ("--b: parameter MPC_XY_CRUISE=1e39 is too large",)),
+    ("fly-builtin-twice", FLY + ["--a", "builtin:px4?MPC_XY_CRUISE=8&MPC_XY_CRUISE=9"],
+     ("--a: parameter MPC_XY_CRUISE is given twice in 'builtin:px4?MPC_XY_CRUISE=8&MPC_XY_CRUISE=9'",)),
+    ("fly-builtin-two-spellings", FLY + ["--a", "builtin:arducopter?WP_SPD=5&WPNAV_SPEED=500"],
+     ("--a: parameter WPNAV_SPEED and WP_SPD are one parameter (WPNAV_SPEED)",)),
+    ("fly-real-twice", FLY + ["--b", "arducopter:/nonexistent/arducopter?WPNAV_SPEED=500&WPNAV_SPEED=600"],
+     ("--b: parameter WPNAV_SPEED is given twice",)),
+    ("fly-option-twice", FLY + ["--b", "builtin:px4?physics=px4-hil&physics=px4-hil"], ("--b: option physics is given twice",)),
+    ("search-builtin-out-of-range", ["search", "--scenario", PAPER, "--a", "builtin:px4?MPC_XY_CRUISE=0"],
+     ("--a: parameter MPC_XY_CRUISE=0 is outside its range",)),
+    # counts of every subcommand, checked before the scenario or the store is read (class 8)
+    ("fly-repeats-0", ["fly", "--scenario", "/nonexistent/s.yaml", "--repeats", "0"], ("--repeats: must be at least 1, got 0",)),
+    ("fly-repeats-negative", FLY + ["--repeats", "-2"], ("--repeats: must be at least 1, got -2",)),
+    ("search-iterations-0", ["search", "--scenario", "/nonexistent/s.yaml", "--iterations", "0"],
+     ("--iterations: must be at least 1, got 0",)),
+    ("search-workers-0", ["search", "--scenario", PAPER, "--workers", "0"], ("--workers: must be at least 1, got 0",)),
+    ("search-instance-base-501", ["search", "--scenario", PAPER, "--instance-base", "501"],
+     ("--instance-base: must be in 0..500, got 501",)),
+    ("search-promote-repeats-0", ["search", "--scenario", PAPER, "--promote-repeats", "0"],
+     ("--promote-repeats: must be at least 1, got 0",)),
+    ("confirm-repeats-0", ["confirm", "/nonexistent/r.db", "--repeats", "0"], ("--repeats: must be at least 1, got 0",)),
+    ("confirm-top-k-negative", ["confirm", "/nonexistent/r.db", "--top-k", "-1"], ("--top-k: must be 0 or more, got -1",)),
+    ("confirm-workers-0", ["confirm", "/nonexistent/r.db", "--workers", "0"], ("--workers: must be at least 1, got 0",)),
+    ("promote-top-negative", ["promote", "/nonexistent/r.db", "--top", "-1"], ("--top: must be 0 or more, got -1",)),
+    ("promote-repeats-0", ["promote", "/nonexistent/r.db", "--repeats", "0"], ("--repeats: must be at least 1, got 0",)),
+    ("fidelity-repeats-0", ["fidelity", "--scenario", "/nonexistent/s.yaml", "--real-a", "builtin:arducopter",
+                            "--real-b", "builtin:px4", "--repeats", "0"], ("--repeats: must be at least 1, got 0",)),
+    ("fidelity-workers-0", ["fidelity", "--scenario", "/nonexistent/s.yaml", "--real-a", "builtin:arducopter",
+                            "--real-b", "builtin:px4", "--workers", "0"], ("--workers: must be at least 1, got 0",)),
+    ("fidelity-sample-negative", ["fidelity", "--scenario", "/nonexistent/s.yaml", "--real-a", "builtin:arducopter",
+                                  "--real-b", "builtin:px4", "--sample", "-1"], ("--sample: must be 0 or more, got -1",)),
+    ("minimize-instance-base-negative", ["minimize", "/nonexistent/r.db", "--evaluation", "0", "--instance-base", "-1"],
+     ("--instance-base: must be 0 or more, got -1",)),
 ]
 
 
@@ -339,6 +410,23 @@ FILES = [
      ("--out {work}/plain/logs: {work}/plain is a file, not a folder",)),
     ("no-free-instance", {}, ["fly", "--scenario", SMOKE, "--out", "{work}/out"],
      ("no free SITL instance in 0..39: every instance in the range has a port in use",)),
+    # a mapping key that is a list or a mapping (issue 24 item 5, class 4)
+    ("yaml-complex-key", {"x.yaml": "name: x\n? [a, b]\n: 1\n"}, ["fly", "--scenario", "{work}/x.yaml"],
+     ("x.yaml:2: yaml: a key must be a name, not a list",)),
+    ("yaml-flow-list-key", {"x.yaml": "budgets: {[1, 2]: 3}\n"}, ["fly", "--scenario", "{work}/x.yaml"],
+     ("x.yaml:1: yaml: a key must be a name, not a list",)),
+    # a grammar longer than a search generates (class 5)
+    ("grammar-100000", {"g.yaml": (REPO / "scenarios" / "grammar.yaml").read_text().replace("max_length: 12",
+                                                                                          "max_length: 100000")},
+     ["search", "--scenario", "{work}/g.yaml", "--db", "{work}/s.db"],
+     ("g.yaml: space.grammar.max_length: 100000 is above 100, the longest mission a search space generates",)),
+    # a scenario's name is a plain word (class 6)
+    ("name-up-and-out", {"n.yaml": "name: ../../tmp/x\n"}, ["fly", "--scenario", "{work}/n.yaml", "--out", "{work}/out"],
+     ("n.yaml: name: '../../tmp/x' is not a plain name",)),
+    # a scenario's SPEC with a value the real autopilot refuses, named by its field (class 7)
+    ("scenario-spec-out-of-range", {"c.yaml": "controllers: {a: 'builtin:px4?MPC_XY_CRUISE=0'}\n"},
+     ["fly", "--scenario", "{work}/c.yaml", "--out", "{work}/out"],
+     ("c.yaml: controllers.a: parameter MPC_XY_CRUISE=0 is outside its range 3..20 m/s",)),
 ]
 
 
@@ -355,6 +443,99 @@ def test_unreadable_input_and_unusable_paths_get_one_line(request, tmp_path, pro
     out = cpsdiff(args, work, probe, env=env)
     assert_refused(out, args[0], tuple(e.replace("{work}", str(work)) for e in expect))
     assert snapshot(work) == before
+
+
+def _fifo(path: Path) -> None:
+    os.mkfifo(path)
+
+
+def _dev_zero(path: Path) -> None:
+    path.symlink_to("/dev/zero")
+
+
+def _sparse_17_mib(path: Path) -> None:
+    with open(path, "wb") as f:          # no data on disk: the size alone is refused, before reading
+        f.truncate(17 * 2 ** 20)
+
+
+def _fake_arducopter(work: Path) -> str:
+    exe = work / "bin" / "arducopter"
+    exe.parent.mkdir()
+    shutil.copy("/bin/true", exe)         # an executable program, as an ArduCopter SPEC's target must be
+    exe.chmod(0o755)
+    return str(exe)
+
+
+# (case id, the special file made in the folder (name, how), arguments ({work}: the folder), what the line names)
+SPECIAL_FILES = [
+    ("fifo-scenario-fly", ("s.yaml", _fifo), ["fly", "--scenario", "{work}/s.yaml", "--out", "{work}/out"],
+     ("s.yaml: cannot read: is a FIFO (named pipe), not a regular file",)),
+    ("fifo-scenario-search", ("s.yaml", _fifo), ["search", "--scenario", "{work}/s.yaml", "--db", "{work}/s.db"],
+     ("s.yaml: cannot read: is a FIFO (named pipe), not a regular file",)),
+    ("fifo-mission-file", ("m.plan", _fifo), ["fly", "--scenario", SMOKE, "--mission-file", "{work}/m.plan",
+                                              "--out", "{work}/out"], ("m.plan: cannot read: is a FIFO",)),
+    ("dev-zero-scenario", None, ["fly", "--scenario", "/dev/zero", "--out", "{work}/out"],
+     ("/dev/zero: cannot read: is a character device, not a regular file",)),
+    ("symlink-to-dev-zero-scenario", ("z.yaml", _dev_zero), ["fly", "--scenario", "{work}/z.yaml", "--out", "{work}/out"],
+     ("z.yaml: cannot read: is a character device, not a regular file",)),
+    ("symlink-to-dev-zero-mission-file", ("z.waypoints", _dev_zero),
+     ["fly", "--scenario", SMOKE, "--mission-file", "{work}/z.waypoints", "--out", "{work}/out"],
+     ("z.waypoints: cannot read: is a character device",)),
+    ("17-mib-scenario", ("big.yaml", _sparse_17_mib), ["fly", "--scenario", "{work}/big.yaml", "--out", "{work}/out"],
+     ("big.yaml: cannot read: 17.0 MiB is larger than an input file may be (16 MiB)",)),
+    ("17-mib-mission-file", ("big.plan", _sparse_17_mib),
+     ["fly", "--scenario", SMOKE, "--mission-file", "{work}/big.plan", "--out", "{work}/out"],
+     ("big.plan: cannot read: 17.0 MiB is larger than an input file may be",)),
+    ("fifo-space", ("space.yaml", _fifo), ["fidelity", "--scenario", SMOKE, "--sample", "1", "--space", "{work}/space.yaml",
+                                           "--real-a", "builtin:arducopter", "--real-b", "builtin:px4",
+                                           "--db", "{work}/f.db"], ("space.yaml: cannot read: is a FIFO",)),
+    ("fifo-params-file", ("p.parm", _fifo), ["fly", "--scenario", SMOKE, "--a", "arducopter:{work}/bin/arducopter?params={work}/p.parm",
+                                            "--out", "{work}/out"],
+     ("--a: params={work}/p.parm: is a FIFO (named pipe), not a regular file",)),
+    ("fifo-db-search", ("s.db", _fifo), ["search", "--scenario", PAPER, "--db", "{work}/s.db"],
+     ("--db {work}/s.db: is a FIFO (named pipe), not a regular file",)),
+    ("fifo-db-report", ("r.db", _fifo), ["report", "{work}/r.db", "--out", "{work}/report"],
+     ("r.db: is a FIFO (named pipe), not a regular file",)),
+    ("fifo-db-confirm", ("r.db", _fifo), ["confirm", "{work}/r.db"], ("r.db: is a FIFO (named pipe), not a regular file",)),
+]
+
+
+@pytest.mark.parametrize("special, args, expect", [c[1:] for c in SPECIAL_FILES], ids=[c[0] for c in SPECIAL_FILES])
+def test_special_input_files_are_refused_before_they_are_read(tmp_path, probe, special, args, expect):
+    """A FIFO (which would block the read forever), /dev/zero (which would fill memory) or a file over
+    16 MiB, as any input file: one line naming it, nothing started, nothing written."""
+    work = tmp_path / "work"
+    work.mkdir()
+    _fake_arducopter(work)
+    if special is not None:
+        name, make = special
+        make(work / name)
+    before = snapshot(work)
+    args = [a.replace("{work}", str(work)) for a in args]
+    out = cpsdiff(args, work, probe, timeout=30.0)      # a blocked read would still be running
+    assert_refused(out, args[0], tuple(e.replace("{work}", str(work)) for e in expect))
+    assert snapshot(work) == before
+
+
+def test_a_default_store_never_leaves_results(tmp_path, probe):
+    """A scenario named to steer results/<name>-<algorithm>.db elsewhere is refused by its name, and the
+    default store's path is built to stay in results/ whatever the name."""
+    from harness.campaigns.store import default_store
+    from harness.errors import InputError
+
+    work = tmp_path / "work"
+    work.mkdir()
+    escape = os.path.relpath(work / "x", REPO / "results")         # results/<escape>-random.db would be in work/
+    (work / "n.yaml").write_text((REPO / "scenarios" / "paper.yaml").read_text().replace("name: paper\n", f"name: {escape}\n"))
+    results = REPO / "results"
+    before, had = snapshot(work), (snapshot(results) if results.exists() else None)
+    out = cpsdiff(["search", "--scenario", str(work / "n.yaml")], work, probe)     # no --db: the default store
+    assert_refused(out, "search", ("n.yaml: name: '../", "is not a plain name"))
+    assert snapshot(work) == before
+    assert (snapshot(results) if results.exists() else None) == had
+    assert default_store("paper", "ar") == str(results / "paper-ar.db")
+    with pytest.raises(InputError, match=r"name: .*: the default store .* would be outside"):
+        default_store(escape, "random")
 
 
 @pytest.mark.parametrize("command", ["search", "fly"])
@@ -441,3 +622,174 @@ def test_a_full_disk_during_a_campaign_is_one_line_and_resume_goes_on(tmp_path, 
         rows = st.evaluations(camp.id)
         assert [se.idx for se in rows] == [0, 1, 2, 3, 4] and st.campaign(camp.id).status == "done"
         assert [(se.evaluation.input, se.created) for se in rows[:2]] == [(se.evaluation.input, se.created) for se in kept]
+
+
+# -- a disk that is full before, or fills during, a flight or a campaign (issue 24 item 5, class 2) ------
+@pytest.fixture
+def full_disk(tmp_path):
+    """A 600 kB tmpfs filled to the last byte; skipped (saying why) where a tmpfs cannot be mounted."""
+    mnt = tmp_path / "full"
+    mnt.mkdir()
+    if os.geteuid() != 0 or shutil.which("mount") is None:
+        pytest.skip("a full disk is a small tmpfs, and mounting one needs root")
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=600k", "tmpfs", str(mnt)], capture_output=True, text=True)
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a small tmpfs to fill: {r.stderr.strip() or r.returncode}")
+    try:
+        yield mnt
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], check=False)
+
+
+def fill(folder: Path) -> None:
+    """Write into `folder` until its file system is full (ENOSPC)."""
+    fd = os.open(folder / "filler", os.O_WRONLY | os.O_CREAT, 0o644)
+    try:
+        while True:
+            os.write(fd, b"\0" * 65536)
+    except OSError as exc:
+        assert exc.errno == errno.ENOSPC, exc
+    finally:
+        os.close(fd)
+
+
+@pytest.mark.parametrize("command", ["fly", "search", "search-resume"])
+def test_a_full_disk_is_one_line_before_anything_starts(full_disk, probe, command):
+    """--out / --db on a full disk: one line saying the disk is full, nothing started, what was stored kept."""
+    from harness.campaigns.store import Store
+
+    if command == "search-resume":
+        with Store(full_disk / "stored.db") as st:
+            st.create_campaign("paper-random-seed3", "name: paper\n", "random", 3)
+    fill(full_disk)
+    before = snapshot(full_disk)
+    if command == "fly":
+        args, flag = ["fly", "--scenario", SMOKE, "--out", str(full_disk / "logs")], f"--out {full_disk / 'logs'}"
+    elif command == "search":
+        args, flag = ["search", "--scenario", PAPER, "--db", str(full_disk / "new.db")], f"--db {full_disk / 'new.db'}"
+    else:
+        args = ["search", "--scenario", PAPER, "--seed", "3", "--db", str(full_disk / "stored.db"), "--resume"]
+        flag = f"--db {full_disk / 'stored.db'}"
+    out = cpsdiff(args, full_disk, probe)
+    assert_refused(out, "search" if command.startswith("search") else "fly", (f"{flag}: the disk is full (",))
+    assert snapshot(full_disk) == before
+
+
+def test_a_flight_that_fills_the_disk_is_one_line_not_a_keyerror(tmp_path, monkeypatch, capfd):
+    """A side whose flight raises (its logs fill the disk) is carried out of fly_pair and reported in one
+    line naming --out: not `KeyError: 'a'`, not a thread's traceback; the other side is told to stop."""
+    from harness import cli
+    from harness.flying import run
+    from harness.station.telemetry import Trace
+
+    stopped = []
+
+    def flight(spec, inp, home, opts, log_dir, instance, stop=None, listener=None, **kw):
+        if spec.target == "arducopter":
+            raise OSError(errno.ENOSPC, "No space left on device")        # a write() names no file
+        stopped.append(stop.wait(10.0))
+        return run.Flight(RunResult(Status.ERROR, reason="stopped", controller=spec.label), Trace.empty())
+
+    monkeypatch.setattr(run, "fly_one", flight)
+    out = tmp_path / "logs"
+    sigterm = signal.getsignal(signal.SIGTERM)
+    try:
+        assert cli.main(["fly", "--scenario", SMOKE, "--out", str(out)]) == 2
+    finally:
+        signal.signal(signal.SIGTERM, sigterm)
+    captured = capfd.readouterr()
+    assert captured.err == f"cpsdiff fly: error: {out}: the disk is full\n", captured.err
+    assert captured.out == "" and stopped == [True]
+
+
+def _full_disk_fly(setup, job):
+    """A worker's flight whose logs fill the disk (module level: the worker process imports it)."""
+    raise OSError(errno.ENOSPC, "No space left on device")
+
+
+def test_a_worker_whose_disk_fills_ends_the_campaign_in_one_line(tmp_path, monkeypatch, capfd):
+    """A full disk in a worker ends the campaign with the one line (no worker traceback, not a stored `error`
+    evaluation per job); any other failure of a job is still recorded and the campaign goes on."""
+    from harness import cli
+    from harness.flying import executor
+
+    class FullDiskExecutor(executor.LocalExecutor):
+        def __init__(self, workers, setup, instance_base=0, **kw):
+            super().__init__(workers, setup, instance_base, fly=_full_disk_fly, **kw)
+
+    monkeypatch.setattr(executor, "LocalExecutor", FullDiskExecutor)
+    db = tmp_path / "full.db"
+    sigterm = signal.getsignal(signal.SIGTERM)
+    try:
+        assert cli.main(["search", "--scenario", PAPER, "--iterations", "3", "--seed", "2", "--db", str(db),
+                         "--workers", "1", "--no-confirm"]) == 2
+    finally:
+        signal.signal(signal.SIGTERM, sigterm)
+    err = capfd.readouterr().err
+    assert "Traceback" not in err and "Exception in thread" not in err, err
+    assert err.splitlines()[-1] == (f"cpsdiff search: error: {db}: the disk is full; every finished evaluation is "
+                                    "stored: free some space, then continue with --resume"), err
+    from harness.campaigns.store import Store
+    with Store(db) as st:
+        (camp,) = st.campaigns()
+        assert st.evaluations(camp.id) == []
+
+
+def test_executors_raise_a_full_disk_and_record_anything_else(monkeypatch):
+    """In the worker (_worker_fly) and in the serial executor: ENOSPC ends the map, another error is stored."""
+    from harness.flying import executor
+    from harness.config import load_scenario
+
+    setup = replace(executor.FlightSetup.from_scenario(load_scenario(PAPER)), warm=False)
+    job = executor.Job(0, Input(Mission((T, W, L))), "/nonexistent/logs")
+    for raised, stored in ((OSError(errno.ENOSPC, "No space left on device"), None), (RuntimeError("bug"), "bug")):
+        def fly(self, job, pool=None, warm=None, raised=raised):
+            raise raised
+        monkeypatch.setattr(executor.FlightSetup, "fly", fly)
+        serial = executor.SerialExecutor(lambda j: setup.fly(j))
+        if stored is None:
+            with pytest.raises(OSError):
+                executor._worker_fly(setup, job)
+            with pytest.raises(OSError):
+                list(serial.map([job]))
+        else:
+            assert stored in executor._worker_fly(setup, job).a.reason
+            ((_, ev),) = list(serial.map([job]))
+            assert ev.a.status is Status.ERROR and stored in ev.a.reason
+
+
+# -- the built-ins' parameter tables the SPEC checks use (class 7) ---------------------------------------
+def test_builtin_parameter_tables_cover_every_parameter_and_take_every_default():
+    """Each built-in's table has a range for every parameter it knows and none other, every default is a
+    value its range takes, and the flight stacks fly by the same defaults."""
+    import sitl.arducopter
+    import sitl.px4
+    from sitl.parameters import table
+
+    for name, stack in (("arducopter", sitl.arducopter.ArduCopterStack), ("px4", sitl.px4.Px4Stack)):
+        tab = table(name)
+        assert set(tab.ranges) == set(tab.defaults) == set(stack().params), name
+        assert {p: tab.problem(p, v) for p, v in tab.defaults.items() if tab.problem(p, v)} == {}, name
+        for alias, r in tab.renamed.items():
+            assert tab.problem(alias, tab.defaults[r.name] / r.factor) is None, alias
+
+
+def test_the_px4_like_ranges_are_the_builds_metadata():
+    """The PX4-like's ranges are the min / max (and enumeration values) of the PX4 build it follows."""
+    import lzma
+
+    from sitl.parameters import table
+
+    path = Path(__file__).resolve().parents[2] / "shared" / "autopilots" / "px4-main" / "parameters.json.xz"
+    if not path.exists():
+        pytest.skip(f"no PX4 metadata at {path}")
+    with lzma.open(path, "rt") as f:
+        meta = {p["name"]: p for p in json.load(f)["parameters"]}
+    for name, r in table("px4").ranges.items():
+        if name not in meta:                      # MPC_USE_HTE: gone from this build, a boolean before
+            assert name == "MPC_USE_HTE" and (r.lo, r.hi, r.whole) == (0.0, 1.0, True)
+            continue
+        m = meta[name]
+        assert (r.lo, r.hi) == (m.get("min"), m.get("max")), name
+        assert r.whole == (m["type"] == "Int32"), name
+        assert r.values == tuple(v["value"] for v in m.get("values", ())), name

@@ -214,6 +214,24 @@ def bad(text: str) -> str:
     ("name: a\nname: b\n", "scenarios/x.yaml:2: yaml: duplicate key 'name'"),
     ("fence: [1, 2\n", "scenarios/x.yaml:2: yaml: "),
     ("- just\n- a list\n", "scenarios/x.yaml: a scenario file must be a mapping"),
+    # issue 24 item 5: complex keys, grammar sizes, names
+    ("name: x\n? [a, b]\n: 1\n", "scenarios/x.yaml:2: yaml: a key must be a name, not a list"),
+    ("budgets: {[1, 2]: 3}", "scenarios/x.yaml:1: yaml: a key must be a name, not a list"),
+    ("budgets: {{a: 1}: 3}", "scenarios/x.yaml:1: yaml: a key must be a name, not a mapping"),
+    ("missions:\n  m:\n    - {? [x]: 1}\n", "scenarios/x.yaml:3: yaml: a key must be a name, not a list"),
+    ("space: {grammar: {kind: state_machine, max_length: 100000}}",
+     "space.grammar.max_length: 100000 is above 100, the longest mission a search space generates"),
+    ("space: {grammar: {kind: state_machine, min_length: 101, max_length: 101}}", "space.grammar.max_length: 101 is above 100"),
+    ("space: {grammar: {kind: fixed, positions: [[TAKEOFF]" + ", [WAYPOINT]" * 99 + ", [LAND]]}}",
+     "space.grammar.positions: 101 is above 100"),
+    ("name: ../../tmp/x", "scenarios/x.yaml: name: '../../tmp/x' is not a plain name"),
+    ("name: /etc/x", "scenarios/x.yaml: name: '/etc/x' is not a plain name"),
+    ("name: a b", "name: 'a b' is not a plain name"),
+    ("name: .hidden", "name: '.hidden' is not a plain name"),
+    ("name: " + "n" * 65, "name: 'nnnnnnnn"),
+    ("controllers: {a: 'builtin:px4?MPC_XY_CRUISE=0'}", "controllers.a: parameter MPC_XY_CRUISE=0 is outside its range 3..20"),
+    ("controllers: {b: 'builtin:arducopter?WPNAV_SPEED=-500'}", "controllers.b: parameter WPNAV_SPEED=-500 is outside"),
+    ("controllers: {b: 'builtin:px4?MPC_XY_CRUISE=8&MPC_XY_CRUISE=9'}", "controllers.b: parameter MPC_XY_CRUISE is given twice"),
 ])
 def test_bad_scenarios_give_one_line_naming_file_and_field(text, expect):
     assert expect in bad(text)
@@ -262,3 +280,13 @@ def test_scenario_missions_and_mission_files_follow_one_rule(tmp_path, step, ite
         with pytest.raises(InputError) as info:
             load_mission(path)
         assert str(info.value).split(": ", 2)[2] == said, str(info.value)
+
+
+def test_the_longest_grammar_and_plain_names_are_taken():
+    """The bounds refuse only what is beyond them: a 100-item grammar loads, a file-name-safe name is kept,
+    and a file without a name gets its stem made file-name-safe."""
+    sc = load_scenario_text("fence: {lat_deg: [40.4220, 40.4224], lon_deg: [-86.9325, -86.9319], alt_m: [5, 20]}\n"
+                            "space: {grammar: {kind: state_machine, max_length: 100}}\nname: my-run_2.b\n", "x.yaml")
+    assert sc.space.grammar.lengths == (3, 100) and sc.name == "my-run_2.b"
+    assert load_scenario_text("", "/some/where/my scenario (copy).yaml").name == "my-scenario-copy"
+    assert load_scenario_text("", "<text>").name == ""
