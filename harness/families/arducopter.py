@@ -9,7 +9,7 @@ from __future__ import annotations
 import os
 from typing import Sequence
 
-from harness.errors import InputError
+from harness.errors import InputError, read_input_bytes
 from harness.families.base import PARAMS_DIR, ControllerSpec, Family, Starter, bridge_command, is_elf_executable
 from harness.families.dialect import MAV_AUTOPILOT_ARDUPILOTMEGA, Dialect
 from harness.families.startup import Fatal
@@ -109,9 +109,9 @@ def arducopter_command(spec: ControllerSpec, instance: int, gcs_port: int, home,
 
 
 def _text(path) -> str:
-    """A parameter file's text (checked readable when the SPEC was parsed)."""
-    with open(path, encoding="utf-8", errors="replace") as f:
-        return f.read()
+    """A parameter file's text (checked when the SPEC was parsed; read as every input file is, so a file
+    swapped for a FIFO since cannot block the launch)."""
+    return read_input_bytes(path).decode("utf-8", errors="replace")
 
 
 def pipelined(spec: ControllerSpec) -> bool:

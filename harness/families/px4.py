@@ -12,7 +12,7 @@ import re
 import shutil
 from typing import Sequence
 
-from harness.errors import InputError
+from harness.errors import InputError, read_input_bytes
 from harness.families.base import PARAMS_DIR, ControllerSpec, Family, Starter, bridge_command, is_elf_executable
 from harness.families.runfiles import fresh_dir, remove_stale_socket
 from harness.families.dialect import MAV_AUTOPILOT_PX4, Dialect
@@ -165,25 +165,25 @@ def _px4_param_lines(spec: ControllerSpec, native_logs: bool = True) -> list[str
 def _px4_file_params(path: str) -> list[tuple[str, str]]:
     """(NAME, VALUE) of a parameter file: NAME VALUE per line, or a QGroundControl .params file."""
     params: list[tuple[str, str]] = []
-    with open(path) as f:
-        for raw in f:
-            line = raw.split("#", 1)[0].strip()
-            if not line:
-                continue
-            parts = line.split("\t") if "\t" in line else line.split()
-            if len(parts) >= 4 and parts[0].isdigit() and parts[1].isdigit():   # QGC .params row
-                name, value = parts[2], parts[3]
-            elif len(parts) >= 2:
-                name, value = parts[0], parts[1]
-            else:
-                raise InputError(f"{path}: cannot read parameter line {raw.strip()!r} (expected NAME VALUE)")
-            if not re.fullmatch(r"[A-Z][A-Z0-9_]*", name):
-                raise InputError(f"{path}: {name!r} is not a PX4 parameter name")
-            try:
-                float(value)
-            except ValueError:
-                raise InputError(f"{path}: {name} {value!r} is not a number") from None
-            params.append((name, value))
+    # read as every input file is (harness/errors.py read_input_bytes: a FIFO cannot block the launch)
+    for raw in read_input_bytes(path).decode("utf-8", errors="replace").splitlines():
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        parts = line.split("\t") if "\t" in line else line.split()
+        if len(parts) >= 4 and parts[0].isdigit() and parts[1].isdigit():   # QGC .params row
+            name, value = parts[2], parts[3]
+        elif len(parts) >= 2:
+            name, value = parts[0], parts[1]
+        else:
+            raise InputError(f"{path}: cannot read parameter line {raw.strip()!r} (expected NAME VALUE)")
+        if not re.fullmatch(r"[A-Z][A-Z0-9_]*", name):
+            raise InputError(f"{path}: {name!r} is not a PX4 parameter name")
+        try:
+            float(value)
+        except ValueError:
+            raise InputError(f"{path}: {name} {value!r} is not a number") from None
+        params.append((name, value))
     return params
 
 
