@@ -32,7 +32,7 @@ import os
 import signal
 import sys
 
-from aircraft.cli_args import add_environment_arguments, environment_from_args
+from aircraft.cli_args import add_environment_arguments, environment_from_args, instance_problem
 from aircraft.physics import RESTS, BridgeOptions, PhysicsCore, Stopper, remove_when_stale
 
 __all__ = ["PhysicsCore", "BridgeOptions", "Stopper", "remove_when_stale", "add_arguments", "options_from_args", "serve", "run",
@@ -83,8 +83,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def options_from_args(a: argparse.Namespace) -> BridgeOptions:
     home, wind = environment_from_args(a)
-    if not 0 <= a.instance <= 500:
-        raise ValueError(f"--instance {a.instance} out of range 0..500")
+    if why := instance_problem(a.instance):
+        raise ValueError(f"--instance: {why}")
     if a.rate is not None and not 10.0 <= a.rate <= 5000.0:
         raise ValueError(f"--rate {a.rate:g} out of range 10..5000 Hz")
     gate = None

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from aircraft.cli_args import MAX_INSTANCE   # the limit every command line checks too
+
 BUILTIN_MAVLINK_BASE = 15760   # the built-in's own MAVLink UDP port (like ArduPilot's 5760 + 10 N)
 GCS_BASE = 14550               # where it sends telemetry by default (the usual GCS port)
 STRIDE = 10
@@ -20,8 +22,8 @@ class Ports:
 
 def builtin_ports(instance: int) -> Ports:
     """Ports of instance N: every base + 10 N (PX4's simulator TCP port is 4560 + N, as PX4 does)."""
-    if not 0 <= instance <= 500:
-        raise ValueError(f"instance {instance} out of range 0..500")
+    if not 0 <= instance <= MAX_INSTANCE:
+        raise ValueError(f"instance {instance} out of range 0..{MAX_INSTANCE}")
     return Ports(
         mavlink=BUILTIN_MAVLINK_BASE + STRIDE * instance,
         gcs=GCS_BASE + STRIDE * instance,

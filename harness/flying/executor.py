@@ -33,6 +33,7 @@ import time
 from dataclasses import dataclass
 from typing import Callable, Iterable, Iterator
 
+from aircraft.cli_args import MAX_INSTANCE   # instance numbers 0..500 (sitl/ports.py); re-exported
 from aircraft.geo import Home
 from harness.errors import disk_full
 from harness.station.energy import EnergyModel
@@ -41,7 +42,6 @@ from harness.model import Evaluation, Input, RunResult, Status
 from sitl.parent_death import die_with_parent
 
 INSTANCES_PER_WORKER = 40
-MAX_INSTANCE = 500          # sitl.ports: instance numbers 0..500
 
 
 @dataclass(frozen=True)
