@@ -44,3 +44,9 @@ def counts_exit_status(counts: dict[str, dict[str, int]]) -> int:
         return HARNESS
     pair = counts.get("pair", {})
     return OK if pair.get("ok") or not sum(pair.values()) else FINDING
+
+
+def words_exit_status(words: Iterable[str]) -> int:
+    """The exit code for paired runs given as one word each (harness.model.pair_status: "ok", or the first
+    failing side's status), as confirmation, promotion and minimisation keep them; one with a Diff is enough."""
+    return exit_status(((w, Status.OK) for w in words), every=False)

@@ -161,3 +161,34 @@ def test_a_launch_waits_out_a_probe_of_its_instance_but_not_a_holder():
         assert time.monotonic() - t0 >= PROBE_WAIT_S
     finally:
         os.close(mine)
+
+
+def test_exit_statuses_say_how_the_runs_ended(tmp_path):
+    """`cpsdiff fly` exits 0 when every flight ended ok, 1 when one did not (a finding: here a timeout);
+    `cpsdiff search` exits 0 when it found a Diff, 1 when no paired run ended ok (harness/outcome.py)."""
+    import subprocess
+    import sys
+
+    from harness.outcome import counts_exit_status, exit_status, words_exit_status
+
+    assert exit_status([("ok", "ok")], every=True) == 0
+    assert exit_status([("ok", "ok"), ("ok", "crashed")], every=True) == 1
+    assert exit_status([("ok", "ok"), ("crashed", "ok")], every=False) == 0
+    assert exit_status([("timeout", "ok")], every=False) == 1
+    assert exit_status([("ok", "ok"), ("died", "error")], every=False) == 3
+    assert words_exit_status(["ok", "error"]) == 3 and words_exit_status(["stuck"]) == 1
+    assert counts_exit_status({"a": {"ok": 2}, "b": {"ok": 1, "error": 1}, "pair": {"ok": 1, "error": 1}}) == 3
+    assert counts_exit_status({"a": {"timeout": 2}, "b": {"ok": 2}, "pair": {"timeout": 2}}) == 1
+
+    short = (open(os.path.join(ROOT, "scenarios", "smoke.yaml")).read()
+             .replace("budgets:\n  wall_time_s: 120", "budgets:\n  wall_time_s: 120\n  sim_time_s: 3"))
+    assert "sim_time_s: 3" in short
+    (tmp_path / "short.yaml").write_text(short)
+
+    def cpsdiff(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "harness.cli", *args], cwd=tmp_path, capture_output=True,
+                              text=True, timeout=300)
+    ok = cpsdiff("fly", "--scenario", os.path.join(ROOT, "scenarios", "smoke.yaml"), "--out", "ok")
+    assert ok.returncode == 0, ok.stderr[-2000:]
+    late = cpsdiff("fly", "--scenario", "short.yaml", "--out", "late")
+    assert late.returncode == 1 and "timeout" in late.stdout, (late.returncode, late.stdout[-1500:])

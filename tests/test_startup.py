@@ -117,6 +117,13 @@ def test_px4_start_up_script_error_is_seen_at_once_with_its_line(tmp_path):
     assert r.status is Status.ERROR, (r.status, r.reason)
     assert "no autostart file found" in r.reason, r.reason
     assert wall < QUICK_S, wall
+    # typed as a user types it: the table says why, and the exit status says the harness's set-up failed
+    import subprocess
+    import sys
+    p = subprocess.run([sys.executable, "-m", "harness.cli", "fly", "--scenario", "scenarios/smoke.yaml",
+                        "--b", f"px4:{build}", "--out", str(tmp_path / "cli")], cwd=REPO, capture_output=True,
+                       text=True, timeout=120)
+    assert p.returncode == 3 and "no autostart file found" in p.stdout, (p.returncode, p.stdout[-1500:])
 
 
 @pytest.mark.skipif(not PX4, reason=ENABLE_HINT)

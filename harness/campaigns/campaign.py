@@ -38,6 +38,7 @@ from harness.codec import input_to_dict
 from harness.errors import InputError
 from harness.campaigns.lock import CampaignLock
 from harness.model import Evaluation, Input, RunResult, Status, pair_status
+from harness.outcome import counts_exit_status
 from harness.paths import absolute
 
 FORMAT = 1   # version of the campaign params layout below
@@ -679,4 +680,4 @@ def cli_main(args: argparse.Namespace) -> int:
             print(promote.format_promoted(promoted))
     if viz:
         viz.hold()                               # --viz serve: keep serving (KEEP_S s, or until Ctrl-C)
-    return 0
+    return counts_exit_status(summary.status_counts)     # harness/outcome.py: 0, 1 no Diff, 3 an error

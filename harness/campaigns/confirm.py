@@ -32,6 +32,7 @@ from typing import Any, Callable
 
 from harness.errors import InputError, check_counts, input_file_problem
 from harness.model import pair_status
+from harness.outcome import words_exit_status
 from harness.paths import absolute
 
 MINIMIZE_ALGORITHM = "minimize"     # campaigns written by harness/campaigns/minimize.py: nothing to confirm
@@ -317,4 +318,4 @@ def cli_main(args: argparse.Namespace) -> int:
         print(json.dumps({"db": str(db), "findings": [f.to_json() for f in found]}))
     else:
         print(format_findings(found))
-    return 0
+    return words_exit_status(w for f in found for w in f.statuses)

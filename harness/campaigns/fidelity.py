@@ -48,6 +48,7 @@ from harness.errors import InputError
 from harness.model import Evaluation, Input, RunResult, Status
 from harness.campaigns.phases import PHASES, RunPhases
 from harness.campaigns.stats import ErrorSummary, mean_std, median, spearman
+from harness.outcome import exit_status
 from harness.paths import absolute
 
 ITEM_FLOOR_MAH = 1.0          # a mission item whose real segment drew less is left out of the per-item error
@@ -549,6 +550,16 @@ class StudySummary:
                 "rows": [r.to_json() for r in self.rows]}
 
 
+def study_pairs(s: StudySummary) -> list[tuple[Status, Status]]:
+    """(A, B) statuses of every paired flight of a study: each input's built-in pair and each real repeat."""
+    pairs = []
+    for r in s.rows:
+        if r.a.builtin is not None and r.b.builtin is not None:
+            pairs.append((r.a.builtin.status, r.b.builtin.status))
+        pairs += [(x.status, y.status) for x, y in zip(r.a.real, r.b.real)]
+    return pairs
+
+
 def summarize(store, study_id: int) -> StudySummary:
     """The summary of a stored study (every stored flight of it)."""
     st = store.study(int(study_id))
@@ -732,4 +743,4 @@ def cli_main(args: argparse.Namespace) -> int:
         print(json.dumps(s.to_json()))
     else:
         print(format_summary(s))
-    return 0
+    return exit_status(study_pairs(s), every=False)

@@ -34,6 +34,7 @@ from typing import Any, Callable, Sequence
 
 from harness.errors import InputError
 from harness.model import Command, Evaluation, Home, Input, Mission, MissionItem
+from harness.outcome import words_exit_status
 from harness.paths import absolute
 
 
@@ -388,4 +389,4 @@ def cli_main(args: argparse.Namespace) -> int:
         print(json.dumps(r.to_json()))
     else:
         print(format_result(r))
-    return 0
+    return words_exit_status(step.status for step in r.steps if step.flown)

@@ -30,6 +30,7 @@ from typing import Any, Callable
 
 from harness.errors import InputError
 from harness.campaigns.stats import mean_std
+from harness.outcome import words_exit_status
 from harness.paths import absolute
 
 INSTANCES_PER_WORKER = 10     # worker w flies with instance_base + 10 w ...
@@ -305,4 +306,4 @@ def cli_main(args: argparse.Namespace) -> int:
         print(json.dumps({"db": str(db), "promoted": [p.to_json() for p in found]}))
     else:
         print(format_promoted(found))
-    return 0
+    return words_exit_status(w for p in found for w in p.statuses)

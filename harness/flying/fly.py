@@ -1,4 +1,8 @@
-"""`cpsdiff fly`: fly one input on both controllers and print the comparison (table or JSON)."""
+"""`cpsdiff fly`: fly one input on both controllers and print the comparison (table or JSON).
+
+Exit status (harness/outcome.py): 0 when every flight ended ok on both autopilots, 1 when one did
+not (a finding), 3 when a run ended `error` (the harness's or the machine's fault), 2 for bad input.
+"""
 from __future__ import annotations
 
 import argparse
@@ -11,6 +15,7 @@ from typing import Callable
 
 from harness.errors import InputError
 from harness.model import Evaluation, Gust, Input, Mission, Status, Wind
+from harness.outcome import exit_status
 from harness.paths import absolute
 
 
@@ -135,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
             print(json.dumps(d))
         else:
             print(format_spread(spread, repeats))
-        return 1 if any(Status.ERROR in (e.a.status, e.b.status) for e in evs) else 0
+        return exit_status(((e.a.status, e.b.status) for e in evs), every=True)
     try:
         ev, fa, fb = fly_pair(inp, scenario.home, spec_a, spec_b, opts, out, listeners=listeners)
         if viz:
@@ -149,7 +154,7 @@ def run(args: argparse.Namespace) -> int:
         print(format_table(ev, name, out))
     if viz:
         viz.hold()           # --viz serve: keep serving after the run (KEEP_S seconds, or until Ctrl-C)
-    return 1 if Status.ERROR in (ev.a.status, ev.b.status) else 0
+    return exit_status([(ev.a.status, ev.b.status)], every=True)
 
 
 def _stats(values: list[float]) -> dict[str, float | None]:
