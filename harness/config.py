@@ -1092,9 +1092,58 @@ def load_scenario(path: str | PathLike[str], controllers: dict[str, str] | None 
     """
     path = Path(path)
     text = read_input_text(path)          # a regular file of a sane size (a FIFO or /dev/zero is refused)
+    text = _controllers_from(text, path)
     if controllers:
         text = with_controllers(text, controllers, str(path))
     return load_scenario_text(text, str(path))
+
+
+def _controllers_from(text: str, path: Path) -> str:
+    """The text with its controllers' relative paths (a SPEC's binary, its params=FILE) read against the
+    scenario file's folder, as every path inside a file is; the text itself when it names none.
+
+    So `scenarios/paper-real.yaml` names the shared builds as `../../shared/autopilots/...` and means the
+    same binaries from whatever folder cpsdiff runs in; the stored campaign holds them absolute.
+    """
+    try:
+        data = _load_yaml(text)
+    except (yaml.YAMLError, _TooDeep, RecursionError, ValueError):
+        return text                      # load_scenario_text reports the error (with its line)
+    section = data.get("controllers") if isinstance(data, dict) else None
+    if not isinstance(section, dict):
+        return text
+    folder = os.path.dirname(os.path.abspath(path))
+    changed = {}
+    for side in ("a", "b"):
+        spec = section.get(side)
+        if isinstance(spec, str) and (resolved := _spec_from(spec, folder)) != spec:
+            changed[side] = resolved
+    return (with_controllers(text, changed, str(path), "with its controllers' paths read against its folder")
+            if changed else text)
+
+
+def _spec_from(text: str, folder: str) -> str:
+    """A SPEC whose relative target path and params=FILE are joined to `folder` (a built-in's are left alone)."""
+    from urllib.parse import parse_qsl, urlencode
+
+    body, sep, query = text.partition("?")
+    kind, colon, target = body.partition(":")
+    if not colon or kind == "builtin" or not target:
+        return text
+    from harness.families import by_kind
+    try:
+        is_path = by_kind(kind).path_target
+    except KeyError:                     # an unknown kind: parse_spec reports it
+        return text
+    def inside(p: str) -> str:
+        return p if os.path.isabs(os.path.expanduser(p)) else os.path.normpath(os.path.join(folder, p))
+    if is_path:
+        target = inside(target)
+    pairs = parse_qsl(query, keep_blank_values=True)
+    fixed = [(k, inside(v) if k in ("params", "defaults") and v else v) for k, v in pairs]
+    if fixed != pairs:
+        query = urlencode(fixed, safe="/:,")
+    return f"{kind}{colon}{target}{sep}{query}"
 
 
 def absolute_spec(text: str) -> str:
@@ -1112,8 +1161,10 @@ def absolute_spec(text: str) -> str:
     return f"{kind}{colon}{target}{sep}{query}"
 
 
-def with_controllers(text: str, controllers: dict[str, str], source: str = "<scenario>") -> str:
-    """Scenario YAML text whose `controllers` section is replaced by the given SPECs (absolute paths)."""
+def with_controllers(text: str, controllers: dict[str, str], source: str = "<scenario>",
+                     how: str = "with controllers given on the command line") -> str:
+    """Scenario YAML text whose `controllers` section is replaced by the given SPECs (absolute paths);
+    its first line says `how` the text came to differ from the file."""
     try:
         data = _load_yaml(text)
     except (yaml.YAMLError, _TooDeep, RecursionError, ValueError):
@@ -1126,7 +1177,7 @@ def with_controllers(text: str, controllers: dict[str, str], source: str = "<sce
         if controllers.get(side):
             section[side] = absolute_spec(controllers[side])
     data["controllers"] = section
-    head = f"# {Path(source).name} with controllers given on the command line\n"
+    head = f"# {Path(source).name} {how}\n"
     return head + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=110)
 
 

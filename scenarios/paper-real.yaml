@@ -2,9 +2,10 @@
 # against real PX4 SITL, six-command missions, searched for the largest difference in battery
 # consumption. The same input space as scenarios/paper.yaml; only the controllers differ.
 #
-# The SPEC paths are relative to the folder cpsdiff runs in: from this repository's root they are
-# the shared builds next to it (../shared/autopilots, see its README). Elsewhere give your own:
-#   cpsdiff search --scenario scenarios/paper-real.yaml --a arducopter:PATH --b px4:PATH ...
+# The SPEC paths are relative to this file, as every path in a scenario is: they are the shared
+# builds next to the repository (../shared/autopilots, see its README), whatever folder cpsdiff runs
+# in. Give your own builds on the command line (paths relative to where you type them):
+#   .venv/bin/cpsdiff search --scenario scenarios/paper-real.yaml --a arducopter:PATH --b px4:PATH ...
 #   make ar REAL=1 AC=PATH PX4=PATH
 # A real run is not bit-reproducible: the best findings are flown again (search.confirm) and
 # ranked by their re-flown mean.
@@ -20,8 +21,8 @@ seed: 1
 home: {lat: 40.4222, lon: -86.9322, alt: 180.0}
 
 controllers:
-  a: arducopter:../shared/autopilots/arducopter-master/bin/arducopter
-  b: px4:../shared/autopilots/px4-main
+  a: arducopter:../../shared/autopilots/arducopter-master/bin/arducopter
+  b: px4:../../shared/autopilots/px4-main
 
 energy:                       # the paper's model (these are also the defaults)
   capacity_mah: 5100

@@ -1,6 +1,7 @@
 """Scenario YAML: defaults, the shipped scenarios, mission building, fence checks, one-line errors."""
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 
@@ -32,7 +33,13 @@ def test_empty_file_is_all_defaults():
 @pytest.mark.parametrize("path", sorted(SCENARIOS.glob("*.yaml")), ids=lambda p: p.name)
 def test_shipped_scenarios_load_and_their_missions_fit_their_fences(path):
     sc = load_scenario(path)
-    assert sc.name == path.stem and sc.text == path.read_text() and sc.source == str(path)
+    assert sc.name == path.stem and sc.source == str(path)
+    if "../" in path.read_text().split("controllers:", 1)[-1].split("\n\n", 1)[0]:
+        # paths in a scenario are read against its folder: the stored text names them absolute, and says so
+        assert sc.text.startswith(f"# {path.name} with its controllers' paths read against its folder\n")
+        assert all(os.path.isabs(spec.split(":", 1)[1].split("?")[0]) for spec in (sc.controllers.a, sc.controllers.b))
+    else:
+        assert sc.text == path.read_text()
     for name in sc.missions:
         m = sc.mission(name)
         assert sc.fence_contains(m) is None, name
@@ -290,3 +297,21 @@ def test_the_longest_grammar_and_plain_names_are_taken():
     assert sc.space.grammar.lengths == (3, 100) and sc.name == "my-run_2.b"
     assert load_scenario_text("", "/some/where/my scenario (copy).yaml").name == "my-scenario-copy"
     assert load_scenario_text("", "<text>").name == ""
+
+
+def test_paths_in_a_scenario_are_read_against_its_folder(tmp_path, monkeypatch):
+    """A real SPEC's binary and params=FILE in a scenario name the same files from whatever folder cpsdiff runs in."""
+    exe = tmp_path / "builds" / "arducopter"
+    exe.parent.mkdir()
+    exe.write_bytes(open("/bin/true", "rb").read())
+    exe.chmod(0o755)
+    (tmp_path / "builds" / "mine.parm").write_text("WPNAV_SPEED 700\n")
+    (tmp_path / "scen").mkdir()
+    text = (SCENARIOS / "smoke.yaml").read_text().replace(
+        "home:", "controllers: {a: 'arducopter:../builds/arducopter?params=../builds/mine.parm', b: 'builtin:px4'}\nhome:")
+    (tmp_path / "scen" / "s.yaml").write_text(text)
+    for here in (tmp_path, tmp_path / "scen", tmp_path / "builds"):
+        monkeypatch.chdir(here)
+        sc = load_scenario(os.path.relpath(tmp_path / "scen" / "s.yaml", here))
+        assert sc.controllers.a == f"arducopter:{exe}?params={tmp_path / 'builds' / 'mine.parm'}"
+        assert sc.controllers.b == "builtin:px4"
