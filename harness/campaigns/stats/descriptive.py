@@ -1,4 +1,4 @@
-"""Small, dependency-free statistics for the fidelity figures: percentiles, error summaries, Spearman.
+"""Descriptive statistics for the fidelity figures: percentiles, error summaries, Spearman (dependency-free).
 
 Everything here takes plain lists of floats (non-finite values are the caller's to drop) so the
 figures can be checked by hand in the tests:
