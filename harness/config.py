@@ -1067,10 +1067,22 @@ def scenario_from_dict(data: Any, source: str = "<scenario>", text: str = "") ->
     return dataclasses.replace(sc, source=source, text=text)
 
 
-def load_scenario_text(text: str, source: str = "<scenario>") -> Scenario:
-    """Parse scenario YAML text (`source` names it in errors)."""
+def decode_as(tp: Any, data: Any, source: str) -> Any:
+    """Parsed YAML `data` as the dataclass `tp`, decoded and validated as a scenario is (unknown keys, types,
+    ranges): InputError("SOURCE: dotted.field: problem"). For other files of cpsdiff (a suite)."""
     try:
-        data = _load_yaml(text)
+        return _decode(tp, data, "")
+    except _Bad as bad:
+        raise InputError.at(source, bad.path, bad.problem) from None
+    except RecursionError:
+        raise InputError.at(source, "", "nested too deeply") from None
+
+
+def load_yaml_text(text: str, source: str = "<yaml>") -> Any:
+    """YAML text parsed as a scenario's is (duplicate keys refused, nesting depth limited): InputError naming
+    `source` and the line."""
+    try:
+        return _load_yaml(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         problem = getattr(exc, "problem", None) or str(exc)
@@ -1080,7 +1092,11 @@ def load_scenario_text(text: str, source: str = "<scenario>") -> Scenario:
                                             "or mappings)") from None
     except ValueError as exc:                           # PyYAML's int(): more than 4300 digits
         raise InputError.at(source, "yaml", parse_failure(exc)) from None
-    return scenario_from_dict(data, source, text)
+
+
+def load_scenario_text(text: str, source: str = "<scenario>") -> Scenario:
+    """Parse scenario YAML text (`source` names it in errors)."""
+    return scenario_from_dict(load_yaml_text(text, source), source, text)
 
 
 def load_scenario(path: str | PathLike[str], controllers: dict[str, str] | None = None) -> Scenario:
