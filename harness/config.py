@@ -1156,7 +1156,7 @@ def _spec_from(text: str, folder: str) -> str:
     if is_path:
         target = inside(target)
     pairs = parse_qsl(query, keep_blank_values=True)
-    fixed = [(k, inside(v) if k in ("params", "defaults") and v else v) for k, v in pairs]
+    fixed = [(k, inside(v) if k in ("params", "defaults", "pdef") and v else v) for k, v in pairs]
     if fixed != pairs:
         query = urlencode(fixed, safe="/:,")
     return f"{kind}{colon}{target}{sep}{query}"

@@ -7,9 +7,10 @@ times as whole seconds; SITL keeps --instance in a uint8.
 from __future__ import annotations
 
 import os
+import re
 from typing import Sequence
 
-from harness.errors import InputError, read_input_bytes
+from harness.errors import InputError, input_file_problem, read_input_bytes
 from harness.families.base import PARAMS_DIR, ControllerSpec, Family, Starter, bridge_command, is_elf_executable
 from harness.families.dialect import MAV_AUTOPILOT_ARDUPILOTMEGA, Dialect
 from harness.families.startup import Fatal
@@ -62,6 +63,122 @@ def arducopter_binary(path: str, where: str = "controller") -> str:
         raise InputError(f"{where}: {p}: not an executable program (an ArduCopter SITL binary, "
                          f"e.g. ardupilot/build/sitl/bin/arducopter)")
     return p
+
+
+# ArduPilot's parameter metadata (Tools/autotest/param_metadata/param_parse.py writes apm.pdef.xml and
+# apm.pdef.json; autotest.ardupilot.org/Parameters/ArduCopter/ publishes them, .xml also compressed),
+# looked for beside the binary and in the folder above it, or named by ?pdef=FILE
+PDEF_NAMES = ("apm.pdef.json", "apm.pdef.xml", "apm.pdef.xml.gz", "apm.pdef.xml.xz")
+
+
+def _range_of(text: str | None) -> tuple[float, float] | None:
+    try:
+        lo, hi = (float(x) for x in str(text).split()[:2])
+        return lo, hi
+    except (TypeError, ValueError):
+        return None
+
+
+def _values_of(pairs: dict | list | None) -> tuple[float, ...]:
+    out = []
+    for code in (pairs or ()):
+        try:
+            out.append(float(code))
+        except (TypeError, ValueError):
+            continue
+    return tuple(out)
+
+
+def arducopter_metadata(path: str) -> dict[str, dict]:
+    """ArduPilot parameter metadata by name from an apm.pdef.json or apm.pdef.xml[.gz|.xz] file: each name's
+    `range` (low, high) or None, `values` (the documented codes; () for none) and `bitmask`; InputError if
+    the file cannot be read as one."""
+    import gzip
+    import json
+    import lzma
+    import xml.etree.ElementTree as ET
+
+    data = read_input_bytes(path)
+    try:
+        if path.endswith(".gz"):
+            data = gzip.decompress(data)
+        elif path.endswith(".xz"):
+            data = lzma.decompress(data)
+    except (OSError, lzma.LZMAError, EOFError) as exc:
+        raise InputError(f"{path}: cannot read: not a compressed file ({exc})") from None
+    out: dict[str, dict] = {}
+    if path.endswith(".json"):
+        try:
+            doc = json.loads(data.decode("utf-8"))
+        except (UnicodeDecodeError, ValueError) as exc:
+            raise InputError(f"{path}: not ArduPilot parameter metadata (JSON: {exc})") from None
+        groups = doc.values() if isinstance(doc, dict) else ()
+        for group in groups:
+            if not isinstance(group, dict):
+                continue
+            for name, m in group.items():
+                if isinstance(m, dict) and re.fullmatch(r"[A-Z][A-Z0-9_]*", str(name).split(":")[-1]):
+                    rng = m.get("Range")
+                    out[str(name).split(":")[-1]] = {
+                        "range": _range_of(f"{rng.get('low')} {rng.get('high')}") if isinstance(rng, dict) else None,
+                        "values": _values_of(m.get("Values")), "bitmask": bool(m.get("Bitmask"))}
+    else:
+        if b"<!DOCTYPE" in data[:4096] or b"<!ENTITY" in data[:4096]:
+            raise InputError(f"{path}: not ArduPilot parameter metadata (a DOCTYPE or ENTITY declaration)")
+        try:
+            root = ET.fromstring(data)
+        except ET.ParseError as exc:
+            raise InputError(f"{path}: not ArduPilot parameter metadata (XML: {exc})") from None
+        for el in root.iter("param"):
+            name = (el.get("name") or "").split(":")[-1]
+            if not name:
+                continue
+            fields = {f.get("name"): (f.text or "") for f in el.findall("field")}
+            out[name] = {"range": _range_of(fields.get("Range")),
+                         "values": _values_of([v.get("code") for v in el.iter("value")]),
+                         "bitmask": "Bitmask" in fields or el.find("bitmask") is not None}
+    if not out:
+        raise InputError(f"{path}: not ArduPilot parameter metadata (no parameter in it)")
+    return out
+
+
+def arducopter_metadata_file(binary: str, opts: dict[str, str]) -> str | None:
+    """The metadata file for a binary: ?pdef=FILE, else an apm.pdef.* beside it or in the folder above, else None."""
+    if opts.get("pdef"):
+        return opts["pdef"]
+    here = os.path.dirname(binary)
+    for folder in (here, os.path.dirname(here)):
+        for name in PDEF_NAMES:
+            cand = os.path.join(folder, name)
+            if os.path.isfile(cand):
+                return cand
+    return None
+
+
+def check_arducopter_params(binary: str, opts: dict[str, str], params: Sequence[tuple[str, float]],
+                            where: str) -> None:
+    """One line (InputError) for a SPEC parameter the build's metadata does not list or a value outside its
+    documented range or values, before anything starts; nothing is checked without metadata (the ground
+    station still reads every override back after boot). SITL's own SIM_* parameters are not held to it
+    (a vehicle's metadata may leave them out)."""
+    path = arducopter_metadata_file(binary, opts)
+    if path is None or not params:
+        return
+    meta = arducopter_metadata(path)
+    for name, value in params:
+        m = meta.get(name)
+        if m is None:
+            if name.startswith("SIM_"):
+                continue
+            raise InputError(f"{where}: parameter {name}: this ArduCopter build has no such parameter "
+                             f"(its metadata {path})")
+        rng = m["range"]
+        if rng is not None and not rng[0] <= value <= rng[1]:
+            raise InputError(f"{where}: parameter {name}={value:g} is outside its range {rng[0]:g}..{rng[1]:g} "
+                             f"(its metadata {path})")
+        if m["values"] and not m["bitmask"] and rng is None and value not in m["values"]:
+            raise InputError(f"{where}: parameter {name}={value:g}: not one of "
+                             f"{', '.join(f'{v:g}' for v in m['values'])} (its metadata {path})")
 
 
 def arducopter_rate(spec: ControllerSpec) -> float:
@@ -128,7 +245,7 @@ class ArduCopter(Family):
     aliases = ("arducopterlike", "ardupilot")
     kind = "arducopter"
     link = "ardupilot-json"
-    options = ("params", "defaults", "speedup", "pipeline", "gate", "settle", "rest")
+    options = ("params", "defaults", "speedup", "pipeline", "gate", "settle", "rest", "pdef")
     params_file = ARDUCOPTER_PARAMS
     settle_s = ARDUCOPTER_SETTLE_S
     max_instance = ARDUCOPTER_MAX_INSTANCE
@@ -139,8 +256,16 @@ class ArduCopter(Family):
 
     def check_target(self, target: str, opts: dict[str, str], params: Sequence[tuple[str, float]],
                      where: str) -> str:
-        """The binary (or the one in a folder); `speedup=` must be a positive number."""
+        """The binary (or the one in a folder); `speedup=` a positive number; the parameters against the
+        build's metadata where it has some (?pdef=FILE or an apm.pdef.* beside the binary)."""
         target = arducopter_binary(target, where)
+        if opts.get("pdef"):
+            if why := input_file_problem(opts["pdef"]):
+                raise InputError(f"{where}: pdef={opts['pdef']}: {why}")
+            if not opts["pdef"].endswith(PDEF_NAMES[:2] + (".xml.gz", ".xml.xz")):
+                raise InputError(f"{where}: pdef={opts['pdef']}: expected an apm.pdef.json or apm.pdef.xml "
+                                 "(.gz, .xz) file")
+        check_arducopter_params(target, opts, params, where)
         if "speedup" in opts:
             try:
                 if float(opts["speedup"]) <= 0:

@@ -33,6 +33,9 @@ start; for ``builtin`` they must be parameters the built-in knows. Lower-case ke
 * ``speedup=X`` (arducopter): SIM_SPEEDUP (default 1000, i.e. as fast as the lockstep goes);
 * ``pipeline=1`` (arducopter): the bridge's ``--pipeline`` mode (physics stepped while ArduCopter
   computes the next frame; one physics step of actuator latency; faster on two free cores);
+* ``pdef=FILE`` (arducopter): ArduPilot's parameter metadata (apm.pdef.json or apm.pdef.xml, also
+  .xml.gz / .xml.xz) the ``?NAME=value`` overrides are checked against before anything starts
+  (default: such a file beside the binary or in the folder above it; none: checked after boot only);
 * ``rest=hold|step`` (arducopter, px4): the bridge's ``--rest``: until the motors first run, hold
   the vehicle at rest without stepping JSBSim (``hold``, default: the boot costs a reply per
   frame) or step JSBSim every frame (``step``, as before 2026-12-18).
@@ -164,6 +167,9 @@ def parse_spec(text: str, where: str = "controller") -> ControllerSpec:
     else:
         if fam.path_target:
             target = os.path.abspath(os.path.expanduser(target))
+        if opts.get("pdef"):                          # a metadata file (arducopter): a path, read where it enters
+            opts["pdef"] = os.path.abspath(os.path.expanduser(opts["pdef"]))
+            options = [(k, opts["pdef"] if k == "pdef" else v) for k, v in options]
         target = fam.check_target(target, opts, params, where)
         if "settle" in opts:
             number_option(opts["settle"], "settle", 0.0, 600.0, where)
