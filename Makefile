@@ -48,10 +48,10 @@ clean:
 # spread, then Fig. 3's horizontal mission.
 real: $(STAMP)
 	@mkdir -p $(DEMO)
-	$(CPSDIFF) fly --scenario scenarios/smoke.yaml --a arducopter:$(abspath $(AC)) --b px4:$(abspath $(PX4)) \
+	$(CPSDIFF) fly --scenario scenarios/smoke.yaml --a arducopter:$(AC) --b px4:$(PX4) \
 	    --repeats 3 --out $(DEMO)/real-smoke
-	$(CPSDIFF) fly --scenario scenarios/fig3.yaml --mission horizontal --a arducopter:$(abspath $(AC)) \
-	    --b px4:$(abspath $(PX4)) --out $(DEMO)/real-horizontal
+	$(CPSDIFF) fly --scenario scenarios/fig3.yaml --mission horizontal --a arducopter:$(AC) \
+	    --b px4:$(PX4) --out $(DEMO)/real-horizontal
 
 # Fidelity of the built-ins against the real autopilots (AC, PX4 below): Fig. 3's missions and
 # FIDELITY_N paper-space inputs (the first of a random campaign with seed 1), each flown once on the
@@ -63,7 +63,7 @@ FIDELITY_REPEATS ?= 2
 fidelity: $(STAMP)
 	@mkdir -p $(RESULTS)
 	$(CPSDIFF) fidelity --scenario scenarios/fig3.yaml --sample $(FIDELITY_N) --seed 1 --space scenarios/paper.yaml \
-	    --real-a arducopter:$(abspath $(AC)) --real-b px4:$(abspath $(PX4)) --repeats $(FIDELITY_REPEATS) \
+	    --real-a arducopter:$(AC) --real-b px4:$(PX4) --repeats $(FIDELITY_REPEATS) \
 	    $(if $(WORKERS),--workers $(WORKERS)) --db $(RESULTS)/fidelity.db --resume
 	@$(call REPORT,$(RESULTS)/fidelity.db,$(RESULTS)/fidelity-report)
 
@@ -84,7 +84,7 @@ PX4        ?= ../shared/autopilots/px4-main
 ifneq ($(REAL),)
 SCENARIO   ?= scenarios/paper-real.yaml
 RESULTS    ?= results/real
-REAL_ARGS  := --a arducopter:$(abspath $(AC)) --b px4:$(abspath $(PX4))
+REAL_ARGS  := --a arducopter:$(AC) --b px4:$(PX4)
 endif
 SCENARIO   ?= scenarios/paper.yaml
 ITER       ?= 30
