@@ -9,8 +9,8 @@ printed with its reason); a command that is only `NAME=value ...` sets those var
 later commands of its doc. Campaign sizes are shrunk by the knob table of docs/testing.md (the
 single source of the rewrites); every rewritten command is printed next to the original.
 
-Commands run in doc order with `bash -c` from a copy of the repository's tracked and untracked
-(not ignored) files and built C modules, with `.venv` and `../shared` linked to the real ones and
+Commands run in doc order with `bash -c`, each doc's from a fresh copy of the repository's tracked
+and untracked (not ignored) files and built C modules, with `.venv` and `../shared` linked to the real ones and
 the copy first on PYTHONPATH, so a developer's own results/ and runs/ are never touched and the
 code run is the copy's. Exit status 1 if a command failed, 2 on bad input.
 """
@@ -496,10 +496,10 @@ def announce(command: Command, verb: str) -> None:
         print(f"{' ' * len(verb)}   in CI: {command.run_text}", flush=True)
 
 
-def run_all(commands: Sequence[Command], cwd: Path, logs: Path, timeout_s: float) -> list[Result]:
+def run_all(commands: Sequence[Command], cwd: Path, logs: Path, timeout_s: float, first: int = 1) -> list[Result]:
     """Run the commands in order (skips recorded, not run); a failure prints its log's tail and the run goes on."""
     results: list[Result] = []
-    for index, command in enumerate(commands, start=1):
+    for index, command in enumerate(commands, start=first):
         announce(command, "run")
         if command.skip_reason is not None:
             results.append(Result(command, "skipped"))
@@ -515,6 +515,31 @@ def run_all(commands: Sequence[Command], cwd: Path, logs: Path, timeout_s: float
             why = f" after {timeout_s:g} s" if result.status == "timeout" else ""
             print(f"--- {command.where} {status_text(result)}{why}; last {TAIL_LINES} lines of {result.log}:\n"
                   f"{tail(result.log)}\n---", flush=True)
+    return results
+
+
+def by_doc(commands: Sequence[Command]) -> list[list[Command]]:
+    """The commands grouped by doc, docs and commands in their order."""
+    groups: dict[str, list[Command]] = {}
+    for c in commands:
+        groups.setdefault(c.doc, []).append(c)
+    return list(groups.values())
+
+
+def run_docs(commands: Sequence[Command], tmp: Path, timeout_s: float) -> list[Result]:
+    """Each doc's commands in a fresh copy of its own: a doc is read from a fresh checkout, and what one doc's
+    commands store (a campaign, a study) does not change what another's do."""
+    logs = tmp / "logs"
+    logs.mkdir()
+    results: list[Result] = []
+    for number, group in enumerate(by_doc(commands), start=1):
+        copy = make_copy(ROOT, tmp / f"{number:02d}")
+        check_no_reinstall(copy)
+        print(f"{group[0].doc}: {sum(c.skip_reason is None for c in group)} commands in {copy} (logs in {logs})",
+              flush=True)
+        results += run_all(group, copy, logs, timeout_s, first=len(results) + 1)
+        if results and results[-1].status == "interrupted":
+            break
     return results
 
 
@@ -610,13 +635,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 0
         tmp = Path(tempfile.mkdtemp(prefix="cpsdiff-docs-"))
         try:
-            copy = make_copy(ROOT, tmp)
-            check_no_reinstall(copy)
-            logs = tmp / "logs"
-            logs.mkdir()
-            print(f"running {sum(c.skip_reason is None for c in commands)} commands in {copy} (logs in {logs})",
-                  flush=True)
-            results = run_all(commands, copy, logs, args.timeout)
+            results = run_docs(commands, tmp, args.timeout)
         finally:
             if args.keep:
                 print(f"kept {tmp}")

@@ -175,6 +175,14 @@ def test_commands_that_succeed_exit_0_in_a_copy(tmp_path, capsys):
     assert not (doccmds.ROOT / probe).exists()          # the copy's results/, not the checkout's
 
 
+def test_each_doc_starts_from_a_fresh_copy(tmp_path, capsys):
+    first = write_doc(tmp_path, "sh\nmkdir -p results && touch results/mine\ntest -f results/mine")
+    second = tmp_path / "second.md"
+    second.write_text(doc("sh\ntest ! -e results/mine"))
+    assert doccmds.main(["--knobs", str(first), str(first), str(second)]) == 0
+    assert "3 ok, 0 failed" in capsys.readouterr().out
+
+
 def test_shared_beside_the_copy_is_the_real_one(tmp_path):
     shared = (doccmds.ROOT.parent / "shared").resolve()
     if not shared.exists():
