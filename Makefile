@@ -94,8 +94,13 @@ WORKERS    ?=
 RESULTS    ?= results
 ALGORITHMS ?= random hcrr ar tpe cmaes
 SEARCH_ARGS ?=
+# CONFIRM_TOP=K CONFIRM_REPEATS=R: how many of each campaign's best findings are flown again, and how
+# often (default: the scenario's search.confirm, 3 x 3)
+CONFIRM_TOP     ?=
+CONFIRM_REPEATS ?=
 COMPARE_ITER = $(if $(filter command line environment,$(origin ITER)),$(ITER),10)
-SEARCH = $(CPSDIFF) search --scenario $(SCENARIO) $(REAL_ARGS) $(if $(WORKERS),--workers $(WORKERS)) --resume $(SEARCH_ARGS)
+SEARCH = $(CPSDIFF) search --scenario $(SCENARIO) $(REAL_ARGS) $(if $(WORKERS),--workers $(WORKERS)) --resume \
+	$(if $(CONFIRM_TOP),--confirm-top $(CONFIRM_TOP)) $(if $(CONFIRM_REPEATS),--confirm-repeats $(CONFIRM_REPEATS)) $(SEARCH_ARGS)
 # $(call REPORT,DBS,OUT): the report, once `cpsdiff report` exists (skipped with a note until then).
 REPORT = if $(CPSDIFF) report --help >/dev/null 2>&1; then $(CPSDIFF) report $(1) --out $(2); \
 	else echo "cpsdiff report is not available yet: no report in $(2)"; fi

@@ -150,3 +150,19 @@ def test_minimize_keeps_the_share_with_a_valid_shorter_mission(flown, tmp_path):
         mission, home = load_mission(p)
         assert [it.command for it in mission.items] == [it.command for it in items]
         assert home == Home(HOME.lat_deg, HOME.lon_deg, HOME.alt_m)
+
+
+@stacks
+def test_search_confirm_top_and_repeats_override_the_scenario(tmp_path, capsys):
+    """`--confirm-top K --confirm-repeats R` re-fly K findings R times whatever the scenario's search.confirm says."""
+    import json
+
+    rc = main(["search", "--scenario", str(REPO / "scenarios" / "paper.yaml"), "--algorithm", "random",
+               "--iterations", "2", "--seed", "5", "--db", str(tmp_path / "c.db"), "--workers", "2",
+               "--instance-base", str(BASE), "--confirm-top", "1", "--confirm-repeats", "1", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    assert [len(f["statuses"]) for f in out["confirmation"]] == [1]       # the scenario says 3 x 3
+    assert main(["search", "--scenario", str(REPO / "scenarios" / "paper.yaml"), "--db", str(tmp_path / "d.db"),
+                 "--confirm-repeats", "0"]) == 2
+    assert "--confirm-repeats: must be at least 1, got 0" in capsys.readouterr().err

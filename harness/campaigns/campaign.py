@@ -464,6 +464,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--confirm", action=argparse.BooleanOptionalAction, default=True,   # harness/campaigns/confirm.py
                    help="at the end, fly the best search.confirm.top_k inputs search.confirm.repeats times again "
                         "and report each one's Diff as mean and spread (default: on)")
+    p.add_argument("--confirm-top", type=int, metavar="K", help="how many of the best inputs confirmation re-flies "
+                                                               "(default: the scenario's search.confirm.top_k)")
+    p.add_argument("--confirm-repeats", type=int, metavar="R", help="re-flights of each (default: the scenario's "
+                                                                   "search.confirm.repeats)")
     # harness/campaigns/promote.py: multi-fidelity search, the best findings flown on another pair (the real autopilots)
     p.add_argument("--promote-a", metavar="SPEC", help="after the campaign, fly its best findings on this "
                                                        "controller A (with --promote-b; default: search.promote.a)")
@@ -590,7 +594,8 @@ def cli_main(args: argparse.Namespace) -> int:
     from harness.flying.launch import parse_spec
 
     check_counts(args, {"iterations": (1, None), "workers": (1, None), "instance_base": (0, MAX_INSTANCE),
-                        "instances_per_worker": (2, None), "promote_top": (0, None), "promote_repeats": (1, None)})
+                        "instances_per_worker": (2, None), "promote_top": (0, None), "promote_repeats": (1, None),
+                        "confirm_top": (0, None), "confirm_repeats": (1, None)})
     override = {k: v for k, v in (("a", getattr(args, "spec_a", None)), ("b", getattr(args, "spec_b", None))) if v}
     for side, spec in override.items():            # named by its flag, not by the scenario field it replaces
         parse_spec(spec, f"--{side}")
@@ -651,6 +656,8 @@ def cli_main(args: argparse.Namespace) -> int:
         from harness.campaigns import confirm
         try:
             found = confirm.after_search(summary, scenario, workers=workers, instance_base=args.instance_base,
+                                         top_k=getattr(args, "confirm_top", None),
+                                         repeats=getattr(args, "confirm_repeats", None),
                                          progress=lambda msg: print(msg, file=sys.stderr, flush=True))
         except KeyboardInterrupt:
             print("cpsdiff search: confirmation interrupted; the campaign and every finished re-flight are stored "

@@ -282,13 +282,16 @@ def format_findings(found: list[Finding]) -> str:
 
 
 def after_search(summary, scenario, *, workers: int = 1, instance_base: int = 0,
-                 progress: Callable[[str], None] | None = None) -> list[Finding]:
-    """The hook `cpsdiff search` calls at the end of a campaign (scenario search.confirm settings)."""
+                 progress: Callable[[str], None] | None = None, top_k: int | None = None,
+                 repeats: int | None = None) -> list[Finding]:
+    """The hook `cpsdiff search` calls at the end of a campaign: the scenario's search.confirm settings, or
+    `top_k` / `repeats` where given (--confirm-top, --confirm-repeats)."""
     c = scenario.search.confirm
-    if c.top_k == 0:
+    top_k = c.top_k if top_k is None else top_k
+    if top_k == 0:
         return []
-    return confirm_campaign(summary.db, summary.campaign_id, c.top_k, c.repeats, workers=workers,
-                            instance_base=instance_base, progress=progress)
+    return confirm_campaign(summary.db, summary.campaign_id, top_k, c.repeats if repeats is None else repeats,
+                            workers=workers, instance_base=instance_base, progress=progress)
 
 
 def _stderr(msg: str) -> None:
