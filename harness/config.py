@@ -1115,8 +1115,9 @@ def load_scenario(path: str | PathLike[str], controllers: dict[str, str] | None 
 
 
 def _controllers_from(text: str, path: Path) -> str:
-    """The text with its controllers' relative paths (a SPEC's binary, its params=FILE) read against the
-    scenario file's folder, as every path inside a file is; the text itself when it names none.
+    """The text with the relative paths of its SPECs (`controllers.a/b`, `search.promote.a/b`: a binary, a
+    params=FILE) read against the scenario file's folder, as every path inside a file is; the text itself
+    when it names none.
 
     So `scenarios/paper-real.yaml` names the shared builds as `../../shared/autopilots/...` and means the
     same binaries from whatever folder cpsdiff runs in; the stored campaign holds them absolute.
@@ -1125,17 +1126,21 @@ def _controllers_from(text: str, path: Path) -> str:
         data = _load_yaml(text)
     except (yaml.YAMLError, _TooDeep, RecursionError, ValueError):
         return text                      # load_scenario_text reports the error (with its line)
-    section = data.get("controllers") if isinstance(data, dict) else None
-    if not isinstance(section, dict):
+    if not isinstance(data, dict):
         return text
     folder = os.path.dirname(os.path.abspath(path))
-    changed = {}
-    for side in ("a", "b"):
-        spec = section.get(side)
-        if isinstance(spec, str) and (resolved := _spec_from(spec, folder)) != spec:
-            changed[side] = resolved
-    return (with_controllers(text, changed, str(path), "with its controllers' paths read against its folder")
-            if changed else text)
+    search = data.get("search")
+    sections = [data.get("controllers"), search.get("promote") if isinstance(search, dict) else None]
+    changed = False
+    for section in sections:
+        if not isinstance(section, dict):
+            continue
+        for side in ("a", "b"):
+            spec = section.get(side)
+            if isinstance(spec, str) and (resolved := _spec_from(spec, folder)) != spec:
+                section[side] = resolved
+                changed = True
+    return _dumped(data, str(path), "with its SPECs' paths read against its folder") if changed else text
 
 
 def _spec_from(text: str, folder: str) -> str:
@@ -1177,10 +1182,9 @@ def absolute_spec(text: str) -> str:
     return f"{kind}{colon}{target}{sep}{query}"
 
 
-def with_controllers(text: str, controllers: dict[str, str], source: str = "<scenario>",
-                     how: str = "with controllers given on the command line") -> str:
-    """Scenario YAML text whose `controllers` section is replaced by the given SPECs (absolute paths);
-    its first line says `how` the text came to differ from the file."""
+def with_controllers(text: str, controllers: dict[str, str], source: str = "<scenario>") -> str:
+    """Scenario YAML text whose `controllers` section is replaced by the given SPECs (absolute paths); its
+    first line says so."""
     try:
         data = _load_yaml(text)
     except (yaml.YAMLError, _TooDeep, RecursionError, ValueError):
@@ -1193,8 +1197,12 @@ def with_controllers(text: str, controllers: dict[str, str], source: str = "<sce
         if controllers.get(side):
             section[side] = absolute_spec(controllers[side])
     data["controllers"] = section
-    head = f"# {Path(source).name} {how}\n"
-    return head + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=110)
+    return _dumped(data, source, "with controllers given on the command line")
+
+
+def _dumped(data: dict, source: str, how: str) -> str:
+    """Scenario data as YAML text whose first line says `how` it came to differ from the file `source`."""
+    return f"# {Path(source).name} {how}\n" + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=110)
 
 
 def field_paths(tp: Any = Scenario, prefix: str = "") -> list[str]:

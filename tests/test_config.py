@@ -36,7 +36,7 @@ def test_shipped_scenarios_load_and_their_missions_fit_their_fences(path):
     assert sc.name == path.stem and sc.source == str(path)
     if "../" in path.read_text().split("controllers:", 1)[-1].split("\n\n", 1)[0]:
         # paths in a scenario are read against its folder: the stored text names them absolute, and says so
-        assert sc.text.startswith(f"# {path.name} with its controllers' paths read against its folder\n")
+        assert sc.text.startswith(f"# {path.name} with its SPECs' paths read against its folder\n")
         assert all(os.path.isabs(spec.split(":", 1)[1].split("?")[0]) for spec in (sc.controllers.a, sc.controllers.b))
     else:
         assert sc.text == path.read_text()
@@ -308,10 +308,12 @@ def test_paths_in_a_scenario_are_read_against_its_folder(tmp_path, monkeypatch):
     (tmp_path / "builds" / "mine.parm").write_text("WPNAV_SPEED 700\n")
     (tmp_path / "scen").mkdir()
     text = (SCENARIOS / "smoke.yaml").read_text().replace(
-        "home:", "controllers: {a: 'arducopter:../builds/arducopter?params=../builds/mine.parm', b: 'builtin:px4'}\nhome:")
+        "home:", "controllers: {a: 'arducopter:../builds/arducopter?params=../builds/mine.parm', b: 'builtin:px4'}\n"
+                 "search: {promote: {a: 'arducopter:../builds', b: 'builtin:px4'}}\nhome:")
     (tmp_path / "scen" / "s.yaml").write_text(text)
     for here in (tmp_path, tmp_path / "scen", tmp_path / "builds"):
         monkeypatch.chdir(here)
         sc = load_scenario(os.path.relpath(tmp_path / "scen" / "s.yaml", here))
         assert sc.controllers.a == f"arducopter:{exe}?params={tmp_path / 'builds' / 'mine.parm'}"
         assert sc.controllers.b == "builtin:px4"
+        assert sc.search.promote.a == "arducopter:" + str(exe.parent)
