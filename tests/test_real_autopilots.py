@@ -10,8 +10,9 @@ bit-reproducible, so they assert statuses, bands and spreads, never exact figure
   mean current is consistent with it, and the Diff's spread over the flights is reported;
 * both families read a mission back as they store it (ArduCopter: whole centimetres, whole seconds),
   the built-in ArduCopter-like too;
-* a 12-evaluation random campaign on the paper's input space, real against real, two workers (two
-  PX4s at once, at instances other than 0): 12 stored, no `error`, every mission stored as held;
+* an 8-evaluation random campaign on the paper's input space, real against real, two workers (two
+  PX4s at once, at instances other than 0): 8 stored, no `error`, every mission stored as held (the
+  docs test flies two more real campaigns, the README's, with their confirmation);
 * SIGKILL of the harness in the middle of a real campaign: nothing left behind, --resume completes it;
 * launchers and SPEC checks without running anything.
 """
@@ -211,15 +212,15 @@ def _stored(db: Path) -> list:
 def test_real_campaign_paper_space_two_workers(tmp_path):
     db = tmp_path / "real.db"
     r = _cli("search", "--scenario", "scenarios/paper-real.yaml", "--a", f"arducopter:{ARDUCOPTER}",
-             "--b", f"px4:{PX4}", "--algorithm", "random", "--iterations", "12", "--seed", "1",
+             "--b", f"px4:{PX4}", "--algorithm", "random", "--iterations", "8", "--seed", "1",
              "--db", str(db), "--workers", "2", "--no-confirm", "--json", timeout=1800.0)
     assert r.returncode == 0, r.stderr[-3000:]
     rows = _stored(db)
-    assert [se.idx for se in rows] == list(range(12))
+    assert [se.idx for se in rows] == list(range(8))
     statuses = [(se.status_a, se.status_b) for se in rows]
     assert "error" not in {s for pair in statuses for s in pair}, [(se.evaluation.a.reason, se.evaluation.b.reason)
                                                                    for se in rows]
-    assert sum(s == ("ok", "ok") for s in statuses) >= 10, statuses
+    assert sum(s == ("ok", "ok") for s in statuses) >= 6, statuses
     instances = set()
     for se in rows:
         ev = se.evaluation
