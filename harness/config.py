@@ -1122,11 +1122,8 @@ def _controllers_from(text: str, path: Path) -> str:
     So `scenarios/paper-real.yaml` names the shared builds as `../../shared/autopilots/...` and means the
     same binaries from whatever folder cpsdiff runs in; the stored campaign holds them absolute.
     """
-    try:
-        data = _load_yaml(text)
-    except (yaml.YAMLError, _TooDeep, RecursionError, ValueError):
-        return text                      # load_scenario_text reports the error (with its line)
-    if not isinstance(data, dict):
+    data = _mapping(text)
+    if data is None:
         return text
     folder = os.path.dirname(os.path.abspath(path))
     search = data.get("search")
@@ -1137,14 +1134,15 @@ def _controllers_from(text: str, path: Path) -> str:
             continue
         for side in ("a", "b"):
             spec = section.get(side)
-            if isinstance(spec, str) and (resolved := _spec_from(spec, folder)) != spec:
+            if isinstance(spec, str) and (resolved := absolute_spec(spec, folder)) != spec:
                 section[side] = resolved
                 changed = True
     return _dumped(data, str(path), "with its SPECs' paths read against its folder") if changed else text
 
 
-def _spec_from(text: str, folder: str) -> str:
-    """A SPEC whose relative target path and params=FILE are joined to `folder` (a built-in's are left alone)."""
+def absolute_spec(text: str, folder: str | None = None) -> str:
+    """A SPEC whose target path and params=FILE are absolute, relative ones read against `folder` (default:
+    the current folder): a stored campaign must not depend on the folder it ran in."""
     from urllib.parse import parse_qsl, urlencode
 
     body, sep, query = text.partition("?")
@@ -1154,42 +1152,36 @@ def _spec_from(text: str, folder: str) -> str:
     from harness.families import by_kind
     try:
         is_path = by_kind(kind).path_target
-    except KeyError:                     # an unknown kind: parse_spec reports it
-        return text
+    except KeyError:                   # an unknown kind: parse_spec reports it
+        is_path = True
+    base = folder or os.getcwd()
+
     def inside(p: str) -> str:
-        return p if os.path.isabs(os.path.expanduser(p)) else os.path.normpath(os.path.join(folder, p))
+        p = os.path.expanduser(p)
+        return p if os.path.isabs(p) else os.path.normpath(os.path.join(base, p))
     if is_path:
         target = inside(target)
     pairs = parse_qsl(query, keep_blank_values=True)
-    fixed = [(k, inside(v) if k in ("params", "defaults", "pdef") and v else v) for k, v in pairs]
+    fixed = [(k, inside(v) if k in ("params", "defaults") and v else v) for k, v in pairs]
     if fixed != pairs:
         query = urlencode(fixed, safe="/:,")
     return f"{kind}{colon}{target}{sep}{query}"
 
 
-def absolute_spec(text: str) -> str:
-    """A SPEC with its target path made absolute (a stored campaign must not depend on the folder it ran in)."""
-    body, sep, query = text.partition("?")
-    kind, colon, target = body.partition(":")
-    if colon and kind != "builtin" and target:
-        from harness.families import by_kind
-        try:
-            is_path = by_kind(kind).path_target
-        except KeyError:                   # an unknown kind: parse_spec reports it
-            is_path = True
-        if is_path:
-            target = os.path.abspath(os.path.expanduser(target))
-    return f"{kind}{colon}{target}{sep}{query}"
+def _mapping(text: str) -> dict | None:
+    """The YAML text's top-level mapping, None if it does not parse to one (load_scenario_text reports why)."""
+    try:
+        data = _load_yaml(text)
+    except (yaml.YAMLError, _TooDeep, RecursionError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
 
 
 def with_controllers(text: str, controllers: dict[str, str], source: str = "<scenario>") -> str:
     """Scenario YAML text whose `controllers` section is replaced by the given SPECs (absolute paths); its
     first line says so."""
-    try:
-        data = _load_yaml(text)
-    except (yaml.YAMLError, _TooDeep, RecursionError, ValueError):
-        return text                      # load_scenario_text reports the error (with its line)
-    if not isinstance(data, dict):
+    data = _mapping(text)
+    if data is None:
         return text
     section = data.get("controllers")
     section = dict(section) if isinstance(section, dict) else {}
