@@ -1162,7 +1162,7 @@ def absolute_spec(text: str, folder: str | None = None) -> str:
     if is_path:
         target = inside(target)
     pairs = parse_qsl(query, keep_blank_values=True)
-    fixed = [(k, inside(v) if k in ("params", "defaults") and v else v) for k, v in pairs]
+    fixed = [(k, inside(v) if k in ("params", "defaults", "pdef") and v else v) for k, v in pairs]
     if fixed != pairs:
         query = urlencode(fixed, safe="/:,")
     return f"{kind}{colon}{target}{sep}{query}"
