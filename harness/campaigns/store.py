@@ -33,7 +33,16 @@ any earlier cpsdiff gains them and loses nothing; schema_version stays 1):
   `<db>.runs/fidelity/<study id>/<idx>/<pair>/<repeat>/{a,b}/`;
 * `promotions`: a campaign's best evaluations re-flown on another pair (the real autopilots), one
   row per (campaign, evaluation idx, pair SPECs, repeat). Files:
-  `<db>.runs/<campaign id>/promote/<pair tag>/<idx>/<repeat>/{a,b}/`.
+  `<db>.runs/<campaign id>/promote/<pair tag>/<idx>/<repeat>/{a,b}/`;
+* `checks` (harness/campaigns/check.py): one row per energy regression check (the suite's name and
+  file, its entries with their inputs and the scenario text each is flown with, the baseline and
+  candidate SPECs, the settings); `check_flights`: one row per (check, entry, role, repeat), role
+  'check' (A the baseline, B the candidate) or 'null' (the baseline against itself, --calibrate),
+  UNIQUE so a resumed check flies only what is missing. Files:
+  `<db>.runs/check/<check id>/<entry>/<role>/<repeat>/{a,b}/`.
+
+Additive tables need no schema_version bump: an older cpsdiff opens the store and does not see
+them, and nothing it reads changed.
 """
 from __future__ import annotations
 
@@ -181,7 +190,41 @@ CREATE TABLE IF NOT EXISTS promotions (
 )
 """
 
-_ADDITIVE = (_CONFIRMATIONS, *_FIDELITY, _PROMOTIONS)
+# Additive too: energy regression checks (harness/campaigns/check.py).
+_CHECKS = ("""
+CREATE TABLE IF NOT EXISTS checks (
+    id         INTEGER PRIMARY KEY,
+    name       TEXT NOT NULL UNIQUE,
+    suite      TEXT NOT NULL,         -- the suite's name
+    suite_path TEXT NOT NULL,         -- the file it was read from
+    baseline   TEXT NOT NULL,         -- SPECs (absolute paths); candidate '' for a calibration only
+    candidate  TEXT NOT NULL,
+    entries    TEXT NOT NULL,         -- JSON [{name, input, scenario: the YAML text it is flown with}]
+    params     TEXT NOT NULL,         -- JSON object (threshold, repeats, max_repeats, ...)
+    created    TEXT NOT NULL,
+    status     TEXT NOT NULL
+)""", """
+CREATE TABLE IF NOT EXISTS check_flights (
+    id        INTEGER PRIMARY KEY,
+    check_id  INTEGER NOT NULL REFERENCES checks(id),
+    entry     INTEGER NOT NULL CHECK (entry >= 0),    -- index into the check's entries
+    role      TEXT NOT NULL CHECK (role IN ('check', 'null')),
+    repeat    INTEGER NOT NULL CHECK (repeat >= 0),
+    input     TEXT NOT NULL,
+    seed      TEXT NOT NULL,
+    a         TEXT NOT NULL,          -- JSON, RunResult.to_dict: the baseline
+    b         TEXT NOT NULL,          -- the candidate ('check') or the baseline again ('null')
+    status_a  TEXT NOT NULL,
+    status_b  TEXT NOT NULL,
+    wall_s    REAL NOT NULL,
+    log_dir_a TEXT NOT NULL DEFAULT '',
+    log_dir_b TEXT NOT NULL DEFAULT '',
+    created   TEXT NOT NULL,
+    UNIQUE (check_id, entry, role, repeat)
+)""")
+CHECK_ROLES = ("check", "null")
+
+_ADDITIVE = (_CONFIRMATIONS, *_FIDELITY, _PROMOTIONS, *_CHECKS)
 
 
 class StoreError(InputError):
@@ -682,8 +725,117 @@ class Store:
             out.append(StoredPromotion(int(r[0]), int(r[1]), r[2], r[3], int(r[4]), ev, r[9], float(r[10]), r[11]))
         return out
 
+    # -- energy regression checks (harness/campaigns/check.py) -----------------------------------------
+    _CHECK_COLS = "id, name, suite, suite_path, baseline, candidate, entries, params, created, status"
+
+    @staticmethod
+    def _check_row(r: tuple) -> "CheckRecord":
+        return CheckRecord(int(r[0]), r[1], r[2], r[3], r[4], r[5], json.loads(r[6]), json.loads(r[7]), r[8], r[9])
+
+    def create_check(self, name: str, suite: str, suite_path: str, baseline: str, candidate: str,
+                     entries: list[dict[str, Any]], params: dict[str, Any] | None = None,
+                     status: str = "running") -> "CheckRecord":
+        """Store a new check; names are unique (StoreError if `name` exists)."""
+        try:
+            with self._tx():
+                cur = self._db.execute(
+                    "INSERT INTO checks (name, suite, suite_path, baseline, candidate, entries, params, created, status)"
+                    " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                    (name, suite, suite_path, baseline, candidate, json.dumps(entries), json.dumps(params or {}),
+                     _now(), status))
+        except sqlite3.IntegrityError:
+            raise StoreError.at(self.path, "checks.name", f"a check named {name!r} already exists") from None
+        return self.check(int(cur.lastrowid))
+
+    def check(self, key: int | str) -> "CheckRecord":
+        """The check with this id (int) or name (str); StoreError if there is none."""
+        col = "id" if isinstance(key, int) else "name"
+        r = self._db.execute(f"SELECT {self._CHECK_COLS} FROM checks WHERE {col} = ?", (key,)).fetchone()
+        if r is None:
+            raise StoreError.at(self.path, "check", f"no check {key!r}")
+        return self._check_row(r)
+
+    def checks(self) -> list["CheckRecord"]:
+        """All checks, oldest first."""
+        return [self._check_row(r) for r in self._db.execute(f"SELECT {self._CHECK_COLS} FROM checks ORDER BY id")]
+
+    def set_check(self, check_id: int, status: str, params: dict[str, Any] | None = None) -> None:
+        """Record a check's status (running, done, interrupted, failed) and, when given, the settings it ran with."""
+        with self._tx():
+            if params is None:
+                self._db.execute("UPDATE checks SET status = ? WHERE id = ?", (status, check_id))
+            else:
+                self._db.execute("UPDATE checks SET status = ?, params = ? WHERE id = ?",
+                                 (status, json.dumps(params), check_id))
+
+    def check_dir(self, check_id: int, entry: int, role: str, repeat: int) -> Path:
+        """Folder of one check flight's files: `<db>.runs/check/<check id>/<entry>/<role>/<repeat>/`."""
+        return (Path(f"{os.fspath(self.path)}.runs") / "check" / str(int(check_id)) / str(int(entry)) / role
+                / str(int(repeat)))
+
+    def add_check_flight(self, check_id: int, entry: int, role: str, repeat: int, evaluation: Evaluation) -> None:
+        """Store one check flight atomically; DuplicateEvaluation if (entry, role, repeat) is already stored."""
+        if role not in CHECK_ROLES:
+            raise ValueError(f"role: expected one of {CHECK_ROLES}, got {role!r}")
+        ev = evaluation
+        row = (check_id, int(entry), role, int(repeat), json.dumps(input_to_dict(ev.input)), str(int(ev.seed)),
+               json.dumps(ev.a.to_dict()), json.dumps(ev.b.to_dict()), ev.a.status.value, ev.b.status.value,
+               float(ev.wall_s), self._relative(ev.a.log_dir), self._relative(ev.b.log_dir), _now())
+        try:
+            with self._tx():
+                self._db.execute(
+                    "INSERT INTO check_flights (check_id, entry, role, repeat, input, seed, a, b, status_a, status_b,"
+                    " wall_s, log_dir_a, log_dir_b, created) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", row)
+        except sqlite3.IntegrityError as exc:
+            if "UNIQUE" in str(exc):
+                raise DuplicateEvaluation.at(self.path, "check_flights.repeat",
+                                             f"{role} flight {repeat} of entry {entry} of check {check_id}"
+                                             " is already stored") from None
+            raise StoreError.at(self.path, "check_flights.check_id", f"no check {check_id!r}") from None
+
+    def check_flights(self, check_id: int) -> list["StoredCheckFlight"]:
+        """A check's flights, by entry, role and repeat."""
+        out = []
+        for r in self._db.execute(
+                "SELECT check_id, entry, role, repeat, input, seed, a, b, wall_s, created FROM check_flights"
+                " WHERE check_id = ? ORDER BY entry, role, repeat", (check_id,)):
+            ev = Evaluation(input_from_dict(json.loads(r[4])), RunResult.from_dict(json.loads(r[6])),
+                            RunResult.from_dict(json.loads(r[7])), seed=int(r[5]), wall_s=float(r[8]))
+            out.append(StoredCheckFlight(int(r[0]), int(r[1]), r[2], int(r[3]), ev, float(r[8]), r[9]))
+        return out
+
 
 PAIRS = ("builtin", "real")
+
+
+@dataclass(frozen=True)
+class CheckRecord:
+    """One stored check: its suite, entries (name, input, scenario text), the two SPECs, settings, status."""
+
+    id: int
+    name: str
+    suite: str
+    suite_path: str
+    baseline: str
+    candidate: str
+    entries: list[dict[str, Any]]
+    params: dict[str, Any]
+    created: str
+    status: str
+
+
+@dataclass(frozen=True)
+class StoredCheckFlight:
+    """One stored check flight: entry `entry` flown as `role` ('check': A baseline, B candidate; 'null':
+    the baseline on both sides), repeat r."""
+
+    check_id: int
+    entry: int
+    role: str
+    repeat: int
+    evaluation: Evaluation
+    wall_s: float
+    created: str
 
 
 @dataclass(frozen=True)
