@@ -130,10 +130,28 @@ def _add_promote(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=promote.cli_main)
 
 
+def _add_check(sub: argparse._SubParsersAction) -> None:
+    from harness.campaigns import check
+
+    p = sub.add_parser("check", help="energy regression check: fly a suite on a baseline and a candidate autopilot; "
+                                     "a verdict per entry with its confidence (JUnit, Markdown)")
+    check.add_arguments(p)
+    p.set_defaults(func=check.cli_main)
+
+
+def _add_suite(sub: argparse._SubParsersAction) -> None:
+    from harness.campaigns import suite
+
+    p = sub.add_parser("suite", help="write a check suite from a campaign's confirmed findings (and their "
+                                     "minimised missions)")
+    suite.add_arguments(p)
+    p.set_defaults(func=suite.cli_main)
+
+
 # Each entry adds one subcommand; later modules register theirs here.
 SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_bench, _add_sitl, _add_physics, _add_fly, _add_search,
                                                                    _add_report, _add_confirm, _add_minimize,
-                                                                   _add_fidelity, _add_promote]
+                                                                   _add_fidelity, _add_promote, _add_check, _add_suite]
 
 
 def build_parser() -> argparse.ArgumentParser:
