@@ -137,7 +137,7 @@ def load(dbs: Sequence[str | Path]) -> tuple[list[CampaignData], list[CampaignDa
         seen.add(key)
         with Store(db) as store:
             camps = store.campaigns()
-            if not camps and not store.studies():        # a store of fidelity studies only is reported too
+            if not camps and not store.studies() and not store.checks():   # studies or checks only: reported too
                 raise InputError.at(db, "campaigns", "no campaign stored")
             for c in camps:
                 try:
@@ -147,7 +147,7 @@ def load(dbs: Sequence[str | Path]) -> tuple[list[CampaignData], list[CampaignDa
                 data = CampaignData(db, c, sc, store.evaluations(c.id), store.status_counts(c.id),
                                     findings(store, c.id))
                 (minimized if c.algorithm == MINIMIZE_ALGORITHM else search).append(data)
-    if not search and not any(has_studies(db) for db in dbs):
+    if not search and not any(has_studies(db) or has_checks(db) for db in dbs):
         raise InputError.at(dbs[0], "campaigns", "no search campaign stored")
     scenarios = {c.scenario_name for c in search}
     for c in search:
@@ -161,6 +161,14 @@ def has_studies(db: str | Path) -> bool:
 
     with Store(db) as store:
         return bool(store.studies())
+
+
+def has_checks(db: str | Path) -> bool:
+    """Whether a store holds any energy regression check (harness/campaigns/check.py)."""
+    from harness.campaigns.store import Store
+
+    with Store(db) as store:
+        return bool(store.checks())
 
 
 def group(campaigns: Sequence[CampaignData]) -> dict[str, list[CampaignData]]:

@@ -61,8 +61,8 @@ def write_report(dbs: Sequence[str | Path], out: str | Path, *, at: Sequence[int
     if dpi < 50:
         raise InputError(f"--dpi: must be at least 50, got {dpi}")
     campaigns, minimized = load(dbs)
-    if not campaigns:                       # fidelity studies only (harness/campaigns/fidelity.py)
-        return _write_fidelity_only(dbs, Path(out), dpi, write_html)
+    if not campaigns:                       # fidelity studies or checks only (harness/campaigns/fidelity.py, check.py)
+        return _write_without_campaigns(dbs, Path(out), dpi, write_html)
     groups = group(campaigns)
     cols = colours(list(groups))
     out = Path(out)
@@ -249,6 +249,11 @@ def write_report(dbs: Sequence[str | Path], out: str | Path, *, at: Sequence[int
     studies = load_studies(dbs)                        # harness/campaigns/fidelity.py: the built-ins against the real ones
     if studies:
         figs += fidelity_section(doc, studies, out, dpi, multi_db)
+    from harness.analysis.check_report import check_lines, check_section, load_checks
+
+    checks = load_checks(dbs)                          # harness/campaigns/check.py: energy regression checks
+    if checks:
+        check_section(doc, checks)
 
     md = out / "report.md"
     md.write_text(doc.markdown(), encoding="utf-8")
@@ -256,24 +261,28 @@ def write_report(dbs: Sequence[str | Path], out: str | Path, *, at: Sequence[int
     if write_html:
         html_path = out / "report.html"
         html_path.write_text(doc.html(out, "cpsdiff report"), encoding="utf-8")
-    text = text_table(header, body)
+    text = text_table(header, body) + (f"\n{check_lines(checks)}" if checks else "")
     return ReportResult(out, figs, md, html_path, missions, text, points, rows, finding)
 
 
-def _write_fidelity_only(dbs: Sequence[str | Path], out: Path, dpi: int, write_html: bool) -> ReportResult:
-    """The report of stores that hold fidelity studies and no search campaign."""
+def _write_without_campaigns(dbs: Sequence[str | Path], out: Path, dpi: int, write_html: bool) -> ReportResult:
+    """The report of stores that hold fidelity studies or checks and no search campaign."""
+    from harness.analysis.check_report import check_lines, check_section, load_checks
     from harness.analysis.fidelity_report import fidelity_section, load_studies
 
     if out.exists() and not out.is_dir():
         raise InputError.at(out, "", "--out: exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
     studies = load_studies(dbs)
+    checks = load_checks(dbs)
     doc = Doc()
     doc.h(1, "cpsdiff report")
     doc.p(f"Generated {datetime.now(timezone.utc).isoformat(timespec='seconds')} from "
           f"{', '.join(f'`{d}`' for d in dict.fromkeys(str(d) for d in dbs))}: {len(studies)} fidelity studies, "
-          "no search campaign.")
-    figs = fidelity_section(doc, studies, out, dpi, len({s.db for s in studies}) > 1)
+          f"{len(checks)} checks, no search campaign.")
+    figs = fidelity_section(doc, studies, out, dpi, len({s.db for s in studies}) > 1) if studies else []
+    if checks:
+        check_section(doc, checks)
     md = out / "report.md"
     md.write_text(doc.markdown(), encoding="utf-8")
     html_path = None
@@ -282,6 +291,8 @@ def _write_fidelity_only(dbs: Sequence[str | Path], out: Path, dpi: int, write_h
         html_path.write_text(doc.html(out, "cpsdiff report"), encoding="utf-8")
     lines = [f"fidelity {s.name}: A |energy err| median {pct_value(s.a.energy.median_abs)}, B {pct_value(s.b.energy.median_abs)}, "
              f"Diff Spearman {'-' if s.diff_spearman is None else f'{s.diff_spearman:.3f}'}" for s in studies]
+    if checks:
+        lines.append(check_lines(checks))
     return ReportResult(out, figs, md, html_path, [], "\n".join(lines))
 
 
