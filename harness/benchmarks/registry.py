@@ -20,6 +20,7 @@ GROUPS: dict[str, str] = {
     "viz": "harness.benchmarks.viz:viz",
     "real": "harness.benchmarks.links:real_autopilots",     # where the real binaries are (../shared/autopilots or env)
     "fidelity": "harness.benchmarks.fidelity:fidelity",      # built-ins vs real, and promotion vs a real campaign (same)
+    "check": "harness.benchmarks.check:check",               # the shipped suite's check, built-in and real; racing's saving
 }
 
 
