@@ -1,0 +1,182 @@
+"""The built-ins' flights pinned: any change that moves a figure says so here.
+
+Smoke and the paper's Fig. 3 horizontal and zigzag missions on both built-ins, through `cpsdiff fly
+--json` as a user types it, with every C module and with CPSDIFF_PURE_PYTHON=1 (both must give the
+pinned values): the energy, flight time, per-item energy and distance as exact floats, a digest of
+each trace.npz's arrays, and the digest earlier work recorded for each mission (sha256 of the
+`--json` object without its wall times and log folder, sorted keys: smoke 9211e080d68f, Fig. 3
+horizontal 8066eb5ca486, zigzag e0fc9662ab91). Then a 30-evaluation AR campaign on the paper space
+(seed 1, 2 workers, no confirmation): a digest of every stored evaluation (its input, seed, both
+runs' stored figures without wall time and log folder, its Diff).
+
+A change that is meant to fly differently (a fidelity fix) re-pins these values in the same commit
+and says why; `python -m tests.test_pinned_flights` prints the current values in this file's form.
+The campaign uses SITL instances 120-139.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import sqlite3
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+CPSDIFF = [sys.executable, "-m", "harness.cli"]
+FLIGHTS = {"smoke": ("scenarios/smoke.yaml", None),
+           "horizontal": ("scenarios/fig3.yaml", "horizontal"),
+           "zigzag": ("scenarios/fig3.yaml", "zigzag")}
+CAMPAIGN_ARGS = ("--scenario", "scenarios/paper.yaml", "--algorithm", "ar", "--iterations", "30", "--seed", "1",
+                 "--workers", "2", "--no-confirm", "--instance-base", "120", "--instances-per-worker", "10")
+
+
+@dataclass(frozen=True)
+class Figures:
+    """One side's pinned `--json` figures."""
+
+    consumed_mah: float
+    flight_time_s: float
+    per_item_mah: list[float]
+    distance_m: float
+
+
+PINNED = {
+    'smoke': {
+        'a': Figures(consumed_mah=294.64340277777774, flight_time_s=40.2175, per_item_mah=[59.699305555555554, 75.72458333333333, 159.21951388888888], distance_m=51.470381190683526),
+        'b': Figures(consumed_mah=232.51902777777778, flight_time_s=32.26, per_item_mah=[71.00465277777778, 63.42881944444444, 98.05222222222223, 0.03333333333333333], distance_m=50.38174040575316),
+    },
+    'horizontal': {
+        'a': Figures(consumed_mah=1197.7338194444444, flight_time_s=149.2775, per_item_mah=[92.75097222222222, 885.5944444444444, 219.38840277777777], distance_m=1041.9003157688267),
+        'b': Figures(consumed_mah=1813.774375, flight_time_s=238.86, per_item_mah=[117.10659722222222, 1546.9902083333334, 149.6442361111111, 0.03333333333333333], distance_m=1040.5349369767341),
+    },
+    'zigzag': {
+        'a': Figures(consumed_mah=1134.0865972222223, flight_time_s=143.0975, per_item_mah=[92.75097222222222, 128.76638888888888, 134.62368055555555, 136.0679861111111, 135.90902777777777, 135.71444444444444, 151.17416666666668, 219.07993055555556], distance_m=851.9874061263997),
+        'b': Figures(consumed_mah=1622.2760416666667, flight_time_s=213.76, per_item_mah=[117.10659722222222, 185.43555555555557, 232.43965277777778, 233.92631944444443, 234.398125, 233.75458333333333, 235.74805555555557, 149.43381944444445, 0.03333333333333333], distance_m=855.3825939376918),
+    },
+}
+JSON_DIGESTS = {'smoke': '9211e080d68f', 'horizontal': '8066eb5ca486', 'zigzag': 'e0fc9662ab91'}
+TRACE_DIGESTS = {
+    'smoke': {'a': '9522786bfa6ca598', 'b': '54255a5f88ddb9cd'},
+    'horizontal': {'a': 'd78f386d687d9f05', 'b': 'bcdbb579e811a7f8'},
+    'zigzag': {'a': 'f19a3e1cd6c4d28a', 'b': 'd024895630ad2eab'},
+}
+CAMPAIGN = (
+    'a598cd79e95d', '7ba93c545dc7', '8739a8ea3295', '0471850b7aa5', '5bdc3bbcddcf', '1c48883e1a88',
+    'a794e792a1af', 'de8b070c02d9', 'c0ec5eec464c', 'b41f77412aa9', '79455de2a4ec', '880edeafe446',
+    '6567f94a05f5', 'd078abc84172', '6516dea9ba93', '3ddf5896d8ee', '703a375b352c', '9351415879c9',
+    'a3a2aac21365', 'ee10be21ae6f', 'cb436aa0e6f4', '2cc48f36a246', '2c09c7b71e05', 'bb9801cf4d50',
+    '34e239bf103c', '58182f60c063', '6f038e78f2f9', '7253c741fcfd', '7cab888609f0', '6fdbf59f7969',
+)
+
+
+def _env(code: str) -> dict[str, str]:
+    """The environment of a run with every C module ("c") or the Python code everywhere ("python")."""
+    env = {k: v for k, v in os.environ.items() if k != "CPSDIFF_PURE_PYTHON"}
+    if code == "python":
+        env["CPSDIFF_PURE_PYTHON"] = "1"
+    return env
+
+
+def json_digest(out: dict[str, Any]) -> str:
+    """The recorded digest of a `fly --json` object: sha256 of it without wall times and log folder."""
+    d = {k: v for k, v in out.items() if k not in ("wall_s", "logs")}
+    for side in "ab":
+        d[side] = {k: v for k, v in d[side].items() if k != "wall_s"}
+    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def trace_digest(path: Path) -> str:
+    """sha256 of a trace.npz's arrays' bytes, in name order."""
+    h = hashlib.sha256()
+    with np.load(path) as z:
+        for name in sorted(z.files):
+            h.update(z[name].tobytes())
+    return h.hexdigest()[:16]
+
+
+def evaluation_digests(db: Path) -> tuple[str, ...]:
+    """One digest per stored evaluation, in index order: input, seed, both runs (no wall time, log folder), Diff."""
+    con = sqlite3.connect(db)
+    try:
+        rows = con.execute("SELECT input, seed, a, b, diff FROM evaluations ORDER BY idx").fetchall()
+    finally:
+        con.close()
+    out = []
+    for inp, seed, a, b, diff in rows:
+        sides = {s: {k: v for k, v in json.loads(t).items() if k not in ("wall_s", "log_dir")}
+                 for s, t in (("a", a), ("b", b))}
+        record = {"input": json.loads(inp), "seed": seed, **sides, "diff": diff}
+        out.append(hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()[:12])
+    return tuple(out)
+
+
+def fly(mission: str, code: str, out: Path) -> dict[str, Any]:
+    """`cpsdiff fly --json` of one pinned mission; its JSON object."""
+    scenario, name = FLIGHTS[mission]
+    args = ["fly", "--scenario", scenario, *(("--mission", name) if name else ()), "--json", "--out", str(out)]
+    r = subprocess.run([*CPSDIFF, *args], cwd=REPO, env=_env(code), capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return json.loads(r.stdout)
+
+
+def figures(side: dict[str, Any]) -> Figures:
+    """A side of a `fly --json` object as pinned figures."""
+    return Figures(side["consumed_mah"], side["flight_time_s"], side["per_item_mah"], side["distance_m"])
+
+
+@pytest.mark.parametrize("code", ["c", "python"])
+@pytest.mark.parametrize("mission", list(FLIGHTS))
+def test_flight_gives_the_pinned_figures_and_traces(mission, code, tmp_path):
+    out = fly(mission, code, tmp_path / "run")
+    for side in "ab":
+        assert out[side]["status"] == "ok", out[side]["reason"]
+        assert figures(out[side]) == PINNED[mission][side], f"{mission} {side} ({code}): a figure moved"
+        assert trace_digest(tmp_path / "run" / side / "trace.npz") == TRACE_DIGESTS[mission][side], \
+            f"{mission} {side} ({code}): the trace moved"
+    assert json_digest(out) == JSON_DIGESTS[mission]
+
+
+def test_campaign_stores_the_pinned_evaluations(tmp_path):
+    db = tmp_path / "c.db"
+    r = subprocess.run([*CPSDIFF, "search", *CAMPAIGN_ARGS, "--db", str(db), "--json"], cwd=REPO, env=_env("c"),
+                       capture_output=True, text=True, timeout=1800)
+    assert r.returncode == 0, r.stderr[-3000:]
+    got = evaluation_digests(db)
+    moved = [i for i, (g, p) in enumerate(zip(got, CAMPAIGN)) if g != p]
+    assert len(got) == len(CAMPAIGN) and not moved, f"evaluations that moved: {moved}"
+
+
+def main() -> None:
+    """Print the current values (C modules) in this file's form, for a commit that re-pins them."""
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:
+        pinned, digests, traces = {}, {}, {}
+        for mission in FLIGHTS:
+            out = fly(mission, "c", Path(tmp) / mission)
+            pinned[mission] = {s: figures(out[s]) for s in "ab"}
+            digests[mission] = json_digest(out)
+            traces[mission] = {s: trace_digest(Path(tmp) / mission / s / "trace.npz") for s in "ab"}
+        db = Path(tmp) / "c.db"
+        subprocess.run([*CPSDIFF, "search", *CAMPAIGN_ARGS, "--db", str(db)], cwd=REPO, env=_env("c"),
+                       check=True, capture_output=True)
+        print("PINNED = {")
+        for mission, sides in pinned.items():
+            print(f"    {mission!r}: {{")
+            for s, f in sides.items():
+                print(f"        {s!r}: {f!r},")
+            print("    },")
+        print("}")
+        print(f"JSON_DIGESTS = {digests!r}")
+        print(f"TRACE_DIGESTS = {traces!r}")
+        print(f"CAMPAIGN = {evaluation_digests(db)!r}")
+
+
+if __name__ == "__main__":
+    main()
