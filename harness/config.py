@@ -1140,6 +1140,30 @@ def _controllers_from(text: str, path: Path) -> str:
     return _dumped(data, str(path), "with its SPECs' paths read against its folder") if changed else text
 
 
+def same_scenario(stored: str, scenario: Scenario) -> bool:
+    """Whether a stored scenario text (a campaign's, a study's) is `scenario`: the same sections and values
+    and the same programs, whatever the comments, the layout, or how a SPEC names its binary (a build
+    folder or its binary; given in the file or on the command line, as `make ar REAL=1` does)."""
+    if stored == scenario.text:
+        return True
+    try:
+        old = load_scenario_text(stored, "<stored>")
+    except InputError:
+        return False
+    return _canonical(old) == _canonical(scenario)
+
+
+def _canonical(sc: Scenario) -> tuple:
+    """The scenario without its source, text and controllers, and the controllers as their parsed SPECs."""
+    from harness.flying.launch import parse_spec
+
+    def spec(text: str) -> tuple:
+        p = parse_spec(text)
+        return p.kind, p.target, p.params, p.options
+    return (dataclasses.replace(sc, source="", text="", controllers=Controllers()),
+            spec(sc.controllers.a), spec(sc.controllers.b))
+
+
 def absolute_spec(text: str, folder: str | None = None) -> str:
     """A SPEC whose target path and params=FILE are absolute, relative ones read against `folder` (default:
     the current folder): a stored campaign must not depend on the folder it ran in."""

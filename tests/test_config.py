@@ -317,3 +317,23 @@ def test_paths_in_a_scenario_are_read_against_its_folder(tmp_path, monkeypatch):
         assert sc.controllers.a == f"arducopter:{exe}?params={tmp_path / 'builds' / 'mine.parm'}"
         assert sc.controllers.b == "builtin:px4"
         assert sc.search.promote.a == "arducopter:" + str(exe.parent)
+
+
+def test_a_stored_scenario_is_the_same_whatever_its_comments_layout_or_spec_spelling(tmp_path):
+    """A campaign resumes with the scenario it started with: the same values and programs, however the text
+    says them (comments, layout, a build folder or its binary, given in the file or by --a/--b)."""
+    from harness.config import load_scenario_text, same_scenario, with_controllers
+
+    exe = tmp_path / "build" / "bin" / "arducopter"
+    exe.parent.mkdir(parents=True)
+    exe.write_bytes(open("/bin/true", "rb").read())
+    exe.chmod(0o755)
+    base = (SCENARIOS / "smoke.yaml").read_text()
+    in_file = base.replace("home:", f"controllers: {{a: 'arducopter:{exe}', b: 'builtin:px4'}}\nhome:")
+    stored = load_scenario_text(in_file, "s.yaml").text
+    by_flag = load_scenario_text(with_controllers(base, {"a": f"arducopter:{tmp_path / 'build'}"}), "s.yaml")
+    assert by_flag.text != stored and same_scenario(stored, by_flag)
+    assert same_scenario(stored, load_scenario_text("# a comment\n" + in_file.replace("seed: 0", "seed:   0"), "s.yaml"))
+    assert not same_scenario(stored, load_scenario_text(in_file.replace("seed: 0", "seed: 1"), "s.yaml"))
+    assert not same_scenario(stored, load_scenario_text(base, "s.yaml"))                 # other programs
+    assert not same_scenario("name: [", load_scenario_text(base, "s.yaml"))             # unreadable: not the same

@@ -245,7 +245,9 @@ def run_campaign(scenario, algorithm: str, iterations: int | None, seed: int, db
                 raise InputError(f"--algorithm: campaign {name!r} in {db} runs {camp.algorithm!r}, not {algorithm!r}")
             if camp.seed != seed:
                 raise InputError(f"--seed: campaign {name!r} in {db} has seed {camp.seed}, not {seed}")
-            if camp.scenario_yaml != scenario.text:
+            from harness.config import same_scenario
+
+            if not same_scenario(camp.scenario_yaml, scenario):
                 raise InputError(f"{scenario.source}: the scenario differs from the one campaign {name!r} in {db} "
                                  "started with; resume with the same file (or start a new campaign)")
             old = cls.resolve_params(stored_params.get("algorithm_params", {}))

@@ -234,7 +234,9 @@ def run_study(scenario, inputs: Sequence[StudyInput], real_a: str, real_b: str, 
                 flag = "--real-a" if st.real_a != real_a else "--real-b"
                 raise InputError(f"{flag}: study {name!r} in {db} flies the real pair {st.real_a} / {st.real_b}; "
                                  "it cannot change on resume (start another study with --name)")
-            if st.scenario_yaml != scenario.text:
+            from harness.config import same_scenario
+
+            if not same_scenario(st.scenario_yaml, scenario):
                 raise InputError(f"{src}: the scenario differs from the one study {name!r} in {db} started with; "
                                  "resume with the same file (or start another study with --name)")
             stored = {fi.key: fi for fi in store.study_inputs(st.id)}
