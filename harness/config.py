@@ -326,7 +326,7 @@ def build_mission(home: Home, steps: typing.Sequence[Step], name: str = "") -> M
 # -- the mission rule ----------------------------------------------------------------------------
 # One rule for every mission that comes in from outside: a scenario's named missions (checked when
 # the scenario loads) and mission files (harness/station/missionfile.py, `cpsdiff fly --mission-file`).
-MAX_ITEMS = 700          # the most items the built-in autopilots hold (sitl/mission_protocol.py MAX_ITEMS)
+MAX_ITEMS = 700          # the most items the built-in autopilots hold (sitl/mavlink/mission.py MAX_ITEMS)
 MAX_HOLD_S = 3600.0      # WAYPOINT hold and LOITER_TIME time, as the search's space.delay_s
 MAX_ALT_M = 1000.0       # altitude above home when no fence altitude range (fence.alt_m) limits it
 MAX_SPEED_MPS = 30.0     # DO_CHANGE_SPEED: more than either family's copter flies (they clamp lower)

@@ -1,14 +1,25 @@
 """The contract between a built-in autopilot's flight stack and its MAVLink/process shell.
 
-The shell (sitl/server.py, sitl/process.py) owns sockets, the lockstep clock, physics and
-sensors, and the MAVLink encodings of each family. A flight stack (one per family, under
-sitl/) owns modes, arming rules, mission execution, navigation and control. They meet here.
+The shell (sitl/mavlink/, sitl/process.py) owns sockets, the lockstep clock, physics and
+sensors, and the MAVLink encodings of each family. A flight stack (one package per family:
+sitl/arducopter/, sitl/px4/) owns modes, arming rules, mission execution, navigation and control.
+They meet here.
 """
 from __future__ import annotations
 
 import enum
 from dataclasses import dataclass, field
 from typing import Protocol, Sequence
+
+
+# the MAV_CMD numbers of the mission items a built-in flies (the MAVLink common dialect)
+CMD_WAYPOINT = 16
+CMD_LOITER_TIME = 19
+CMD_RTL = 20
+CMD_LAND = 21
+CMD_TAKEOFF = 22
+CMD_CHANGE_SPEED = 178
+NAV_CMDS = (CMD_WAYPOINT, CMD_LOITER_TIME, CMD_RTL, CMD_LAND, CMD_TAKEOFF)   # the rest are DO commands
 
 
 class LandedState(enum.IntEnum):

@@ -25,10 +25,11 @@ from dataclasses import dataclass, field
 from aircraft.geo import Home
 from aircraft.wind import Wind
 from sitl.core import param_spelling
-from sitl.family import FAMILIES, Family
+from sitl.mavlink.family import FAMILIES, Family
+from sitl.mavlink.server import MavlinkServer
+from sitl.mavlink.telemetry import Telemetry
 from sitl.parameters import table
 from sitl.ports import builtin_ports
-from sitl.server import MavlinkServer, Telemetry
 
 POLL_EVERY_STEPS = 4            # read the socket every 10 ms of simulation time at 400 Hz
 PACE_EVERY_STEPS = 8
@@ -219,7 +220,7 @@ class SitlProcess:
         """Physics frozen; sleep on the socket and stream on the wall clock until something starts a flight."""
         server = self.server
         wall0 = time.monotonic()
-        base = server.clock_us
+        base = server.streams.clock_us
         while not self.stop and not self._flying():
             now = base + int((time.monotonic() - wall0) * 1e6)
             server.tick(now)
@@ -227,7 +228,7 @@ class SitlProcess:
             if not self.stack.armed:
                 self.motors = (0.0, 0.0, 0.0, 0.0)
                 self.tm.motors = self.motors      # PWM 1000
-            wait = (server.next_any_us - now) / 1e6
+            wait = (server.streams.next_any_us - now) / 1e6
             server.wait(min(max(wait, 0.0), 0.05))
             server.poll()
             if self._orphaned():

@@ -546,7 +546,7 @@ def test_a_statustext_in_chunks_is_read_whole(tmp_path):
     from harness.station.gcs import GroundStation
     from harness.station.link import Link
     from pymavlink.dialects.v20 import ardupilotmega as mav
-    from sitl.server import statustext_chunks
+    from sitl.mavlink.frames import statustext_chunks
 
     text = "Arm: Internal errors 0x100000 l:279 invalid arguments to a call (cpsdiff test)"
     chunks = statustext_chunks(4, text, 7)

@@ -88,7 +88,7 @@ def test_tlog_is_readable_by_mavlogdump_and_telemetry_batched(tmp_path):
                               os.path.join(str(tmp_path), "flight.tlog")], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.count("SERVO_OUTPUT_RAW") >= flight.result.samples * 0.9
-    # the SITL batches its telemetry, several frames a datagram (sitl/server.py flush), and loses none
+    # the SITL batches its telemetry, several frames a datagram (sitl/mavlink/server.py flush), and loses none
     with open(os.path.join(str(tmp_path), "sitl.stderr.log")) as f:
         exit_line = [ln for ln in f if ln.startswith("cpsdiff-sitl: exit")][-1]
     counts = dict(kv.split("=") for kv in exit_line.split() if kv.split("=")[0] in ("tx", "datagrams"))

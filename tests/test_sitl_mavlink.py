@@ -242,9 +242,10 @@ def test_hostile_packets_are_ignored_and_sigterm_is_clean():
 def test_batched_telemetry_keeps_order_and_datagram_size():
     """Broadcast frames wait for flush() (one datagram, at most MAX_DATAGRAM bytes); a reply sends them first."""
     from aircraft.geo import Home
-    from sitl.family import FAMILIES
+    from sitl.mavlink.family import FAMILIES
     from sitl.process import make_stack
-    from sitl.server import MAX_DATAGRAM, MavlinkServer, Telemetry
+    from sitl.mavlink.server import MAX_DATAGRAM, MavlinkServer
+    from sitl.mavlink.telemetry import Telemetry
 
     gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     gcs.bind(("127.0.0.1", 0))

@@ -46,7 +46,7 @@ def time_parts(name: str, seconds: float = FLIGHT_S) -> tuple[float, float, floa
     from aircraft.vehicle import Vehicle
     from harness.benchmarks.aircraft import BENCH_HOME
     from sitl.estimator import Estimator
-    from sitl.family import FAMILIES
+    from sitl.mavlink.family import FAMILIES
     from sitl.process import make_stack
 
     stack = make_stack(FAMILIES[name], BENCH_HOME, 0)

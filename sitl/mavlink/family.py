@@ -1,5 +1,9 @@
 """How each autopilot family looks on the wire: identity, mode encodings and mission-protocol quirks.
 
+Follows ArduPilot 90700977 (ArduCopter/mode.h Mode::Number, libraries/GCS_MAVLink/MAVLink_routing.cpp)
+and PX4 02e73e3b (src/modules/commander/px4_custom_mode.h, src/modules/mavlink/mavlink_receiver.cpp's
+target checks), as seen on the shared builds' telemetry.
+
 The built-in autopilots copy these from the real ArduCopter and PX4 (see ../shared/PROTOCOLS.md),
 so a ground station that flies the built-ins also flies the real binaries.
 """

@@ -1,6 +1,10 @@
 """The vehicle side of the MAVLink mission protocol: upload, download, clear, set-current.
 
-Mimics each family's quirks (sitl/family.py): ArduPilot keeps home as item 0 and asks with
+Follows libraries/GCS_MAVLink/MissionItemProtocol.cpp and MissionItemProtocol_Waypoints.cpp with
+AP_Mission's storage (libraries/AP_Mission/AP_Mission.cpp) at ArduPilot 90700977, and
+src/modules/mavlink/mavlink_mission.cpp at PX4 02e73e3b.
+
+Mimics each family's quirks (sitl/mavlink/family.py): ArduPilot keeps home as item 0 and asks with
 MISSION_REQUEST; PX4 counts from 0 and asks with MISSION_REQUEST_INT. Items not received are
 re-requested on a wall-clock timer (the link is wall-time, not simulation time), and a stalled
 upload is cancelled, as the real autopilots do.
@@ -15,8 +19,9 @@ from typing import Callable
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from aircraft.geo import Home, ned_from_geodetic
-from sitl.core import NavItem
-from sitl.family import Family
+from sitl.core import (CMD_CHANGE_SPEED, CMD_LAND, CMD_LOITER_TIME, CMD_TAKEOFF, CMD_WAYPOINT, NAV_CMDS,
+                       NavItem)
+from sitl.mavlink.family import Family
 
 FRAME_GLOBAL = 0
 FRAME_MISSION = 2
@@ -26,14 +31,7 @@ FRAME_GLOBAL_RELATIVE_ALT_INT = 6
 _ABSOLUTE_FRAMES = (FRAME_GLOBAL, FRAME_GLOBAL_INT)
 _RELATIVE_FRAMES = (FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_RELATIVE_ALT_INT)
 
-CMD_WAYPOINT = 16
-CMD_LOITER_TIME = 19
-CMD_RTL = 20
-CMD_LAND = 21
-CMD_TAKEOFF = 22
-CMD_CHANGE_SPEED = 178
-NAV_COMMANDS = (CMD_WAYPOINT, CMD_LOITER_TIME, CMD_RTL, CMD_LAND, CMD_TAKEOFF)
-SUPPORTED_COMMANDS = NAV_COMMANDS + (CMD_CHANGE_SPEED,)
+SUPPORTED_COMMANDS = NAV_CMDS + (CMD_CHANGE_SPEED,)
 MAX_ITEMS = 700
 
 
@@ -272,7 +270,7 @@ def stored_as(family: Family, it: StoredItem) -> StoredItem:
             p1 = float(min(65535, max(0, math.trunc(p1))))
         if it.command == CMD_WAYPOINT:
             p2 = p3 = p4 = 0.0
-        if it.command not in NAV_COMMANDS:
+        if it.command not in NAV_CMDS:
             z, frame = it.z, it.frame
         return StoredItem(it.seq, frame, it.command, p1, p2, p3, p4, it.lat_deg, it.lon_deg, z, it.autocontinue)
     p1, p2, p3, p4 = (_f32(v) for v in (it.param1, it.param2, it.param3, it.param4))
@@ -288,7 +286,7 @@ def validate_item(it: StoredItem) -> int | None:
     """MAV_MISSION error code for an item the vehicle cannot fly, or None if it is acceptable."""
     if it.command not in SUPPORTED_COMMANDS:
         return mavlink.MAV_MISSION_UNSUPPORTED
-    if it.command in NAV_COMMANDS and it.frame not in _RELATIVE_FRAMES + _ABSOLUTE_FRAMES:
+    if it.command in NAV_CMDS and it.frame not in _RELATIVE_FRAMES + _ABSOLUTE_FRAMES:
         return mavlink.MAV_MISSION_UNSUPPORTED_FRAME
     if it.command == CMD_CHANGE_SPEED:
         if not (math.isfinite(it.param2) and it.param2 >= -2):   # -1 / -2 mean "no change" in MAVLink
