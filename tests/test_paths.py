@@ -1,5 +1,5 @@
-"""Every entry point with relative paths, from a folder other than the repository's, with spaces and a non-ASCII
-letter in every folder name, on real ArduCopter against real PX4: every run ok.
+"""Every entry point with relative paths, from the repository root and from another folder, with spaces and a
+non-ASCII letter in every folder name, on real ArduCopter against real PX4: every run ok.
 
 The README's commands run from the repository root are the docs test's (tests/doccmds.py, `make docs-test`);
 this is the other half: a user's own folder, their own scenario beside it, the shared builds named by
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -57,47 +58,64 @@ def _cpsdiff(cwd: Path, *args: str, timeout: float = 900.0) -> dict:
     return json.loads(p.stdout) if "--json" in args else {}
 
 
+@pytest.fixture(params=["another folder", "the repository root"])
+def where(request, tmp_path):
+    """(the folder the commands run in, the folder under it every relative path of theirs points into)."""
+    if request.param == "another folder":
+        yield tmp_path / "my wörk dir", Path(".")
+        return
+    inside = Path("runs") / f"test paths {tmp_path.name} é"          # runs/ is the repository's ignored outputs
+    try:
+        yield Path(REPO), inside
+    finally:
+        shutil.rmtree(Path(REPO) / inside, ignore_errors=True)
+
+
 @pytest.mark.skipif(not (ARDUCOPTER and PX4), reason=ENABLE_HINT)
-def test_every_entry_point_from_another_folder_with_spaces_on_the_real_pair(tmp_path):
-    here = tmp_path / "my wörk dir"
+def test_every_entry_point_with_relative_paths_and_spaces_on_the_real_pair(where):
+    cwd, rel = where
+    here = cwd / rel                                   # where the outputs go; every path below is relative to cwd
     (here / "scen arios").mkdir(parents=True)
     (here / "scen arios" / "tiny.yaml").write_text(TINY)
-    ac = "arducopter:" + os.path.relpath(ARDUCOPTER, here)
-    px4 = "px4:" + os.path.relpath(PX4, here)
-    scen = "scen arios/tiny.yaml"
+    ac = "arducopter:" + os.path.relpath(ARDUCOPTER, cwd)
+    px4 = "px4:" + os.path.relpath(PX4, cwd)
+    scen = str(rel / "scen arios" / "tiny.yaml")
     common = ("--instance-base", BASE)
 
-    fly = _cpsdiff(here, "fly", "--scenario", scen, "--mission", "tiny", "--a", ac, "--b", px4,
-                   "--out", "out put/fly é", "--json")
+    def at(name: str) -> str:
+        return str(rel / name)
+
+    fly = _cpsdiff(cwd, "fly", "--scenario", scen, "--mission", "tiny", "--a", ac, "--b", px4,
+                   "--out", at("out put/fly é"), "--json")
     assert (fly["a"]["status"], fly["b"]["status"]) == ("ok", "ok"), (fly["a"]["reason"], fly["b"]["reason"])
     assert Path(fly["logs"]) == here / "out put" / "fly é"
     assert (here / "out put" / "fly é" / "b" / "px4" / "rootfs").is_dir()            # moved back in place
     assert not (here / "out put" / "fly é" / "b" / "px4").is_symlink()
 
-    s = _cpsdiff(here, "search", "--scenario", scen, "--a", ac, "--b", px4, "--db", "res ults/tiny real.db",
+    s = _cpsdiff(cwd, "search", "--scenario", scen, "--a", ac, "--b", px4, "--db", at("res ults/tiny real.db"),
                  "--seed", "2", *common, "--json")
     assert s["evaluations"] == 1 and s["status_counts"]["pair"] == {"ok": 1}, s["status_counts"]
     assert s["confirmation"][0]["statuses"] == ["ok"], s["confirmation"]
 
-    c = _cpsdiff(here, "confirm", "res ults/tiny real.db", "--top-k", "1", "--repeats", "2", *common, "--json")
+    c = _cpsdiff(cwd, "confirm", at("res ults/tiny real.db"), "--top-k", "1", "--repeats", "2", *common, "--json")
     assert [f["statuses"] for f in c["findings"]] == [["ok", "ok"]], c     # the search's re-flight and this one
 
-    m = _cpsdiff(here, "minimize", "res ults/tiny real.db", "--evaluation", "best", "--share", "0.5",
-                 "--out", "mini mal", *common, "--json")
+    m = _cpsdiff(cwd, "minimize", at("res ults/tiny real.db"), "--evaluation", "best", "--share", "0.5",
+                 "--out", at("mini mal"), *common, "--json")
     assert all(step["status"] == "ok" for step in m["steps"] if step["flown"]), m["steps"]
     assert any(p.suffix == ".plan" for p in (here / "mini mal").iterdir())
 
-    p = _cpsdiff(here, "promote", "res ults/tiny real.db", "--a", ac, "--b", px4, "--top", "1", "--repeats", "1",
+    p = _cpsdiff(cwd, "promote", at("res ults/tiny real.db"), "--a", ac, "--b", px4, "--top", "1", "--repeats", "1",
                  *common, "--json")
     assert [x["statuses"] for x in p["promoted"]] == [["ok"]], p
 
-    f = _cpsdiff(here, "fidelity", "--scenario", scen, "--mission", "tiny", "--real-a", ac, "--real-b", px4,
-                 "--repeats", "1", "--db", "res ults/fidelity é.db", "--workers", "1", *common, "--json")
+    f = _cpsdiff(cwd, "fidelity", "--scenario", scen, "--mission", "tiny", "--real-a", ac, "--real-b", px4,
+                 "--repeats", "1", "--db", at("res ults/fidelity é.db"), "--workers", "1", *common, "--json")
     rows = f["rows"]
     assert all(r[side]["builtin_status"] == "ok" and r[side]["real_statuses"] == ["ok"]
                for r in rows for side in ("a", "b")), rows
 
-    _cpsdiff(here, "report", "res ults/tiny real.db", "res ults/fidelity é.db", "--out", "the report")
+    _cpsdiff(cwd, "report", at("res ults/tiny real.db"), at("res ults/fidelity é.db"), "--out", at("the report"))
     assert (here / "the report" / "report.md").is_file() and (here / "the report" / "best.plan").is_file()
     assert not any(here.joinpath(n).exists() for n in ("results", "runs")), "a default leaked into the folder"
-    assert not list(Path(REPO).glob("res ults*")), "a path was taken relative to the repository"
+    assert cwd == Path(REPO) or not list(Path(REPO).glob("res ults*")), "a path was taken relative to the repository"
