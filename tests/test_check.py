@@ -498,3 +498,17 @@ def test_real_px4_planted_one_percent_is_detected_within_five_repeats(tmp_path):
         assert e["verdict"] == "regression" and e["flights"] <= 5, e
         assert 0.5 < e["change_pct"] < 4.0
     _timed("real PX4 planted change", t0)
+
+
+def test_docs_name_every_suite_field():
+    """docs/suites.md documents each field of a suite: the dotted ones, and each input field by its name."""
+    import re
+
+    from harness.campaigns.suite import SuiteYaml
+    from harness.config import field_paths
+
+    doc = (REPO / "docs" / "suites.md").read_text()
+    documented = set(re.findall(r"`([A-Za-z_<>.\[\]0-9]+)`", doc))
+    missing = [p for p in field_paths(SuiteYaml)
+               if (p if ".input." not in p else p.rsplit(".", 1)[-1].removesuffix("[]")) not in documented]
+    assert not missing, f"docs/suites.md does not document: {missing}"

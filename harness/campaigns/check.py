@@ -543,19 +543,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                                                                      "px4:PATH, arducopter:PATH?NAME=value)")
     p.add_argument("--candidate", metavar="SPEC", help="the autopilot with the change (required unless --calibrate)")
     p.add_argument("--suite", required=True, type=absolute, help="the suite file (YAML: docs/suites.md)")
-    p.add_argument("--repeats", type=int, help=f"flights per side of a real autopilot (default: the suite's, else "
+    p.add_argument("--repeats", type=int, metavar="N", help=f"flights per side of a real autopilot (default: the suite's, else "
                                                f"{DEFAULT_REPEATS}; the built-ins fly once: they are deterministic)")
-    p.add_argument("--max-repeats", type=int, help="add flights to the entries still inconclusive, up to this many per "
+    p.add_argument("--max-repeats", type=int, metavar="M", help="add flights to the entries still inconclusive, up to this many per "
                                                    "side (default: --repeats, no racing)")
-    p.add_argument("--threshold", type=float, help=f"the energy change that counts, in %% of the baseline's (default: "
+    p.add_argument("--threshold", type=float, metavar="PCT", help=f"the energy change that counts, in %% of the baseline's (default: "
                                                    f"the suite's, else {DEFAULT_THRESHOLD_PCT})")
     p.add_argument("--calibrate", action="store_true", help="fly the baseline against itself too and store each "
                                                             "entry's noise floor")
-    p.add_argument("--workers", type=int, default=1, help="paired flights in parallel (default 1)")
+    p.add_argument("--workers", type=int, default=1, metavar="W", help="paired flights in parallel (default 1)")
     p.add_argument("--db", type=absolute, help="results store (default results/check-<suite name>.db)")
     p.add_argument("--resume", action="store_true", help="continue the store's latest check of this suite, baseline "
                                                          "and candidate: fly only what is missing")
-    p.add_argument("--instance-base", type=int, default=0, help="first SITL instance number (ports)")
+    p.add_argument("--instance-base", type=int, default=0, metavar="I", help="first SITL instance number (ports)")
     p.add_argument("--native-logs", action="store_true", help="keep the autopilots' own logs (PX4 ULog, ArduCopter .BIN)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     p.add_argument("--junit", type=absolute, metavar="FILE", help="write JUnit XML (one test case per entry)")
@@ -569,7 +569,7 @@ def settings_of(args: argparse.Namespace, suite) -> Settings:
     if not (math.isfinite(threshold) and 0.0 <= threshold <= 100.0):
         raise InputError(f"--threshold: a percentage in 0..100, got {threshold}")
     repeats = args.repeats or suite.repeats or DEFAULT_REPEATS
-    max_repeats = args.max_repeats or (suite.max_repeats if not args.repeats else None) or repeats
+    max_repeats = args.max_repeats or max(repeats, suite.max_repeats or repeats)
     if max_repeats < repeats:
         raise InputError(f"--max-repeats: must be at least --repeats ({repeats}), got {max_repeats}")
     return Settings(threshold, repeats, max_repeats, calibrate=bool(args.calibrate))

@@ -372,8 +372,8 @@ def suite_from_store(db: str | os.PathLike[str], top: int = 3, minimized: bool =
 # -- the command line -----------------------------------------------------------------------------
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("db", type=absolute, help="results store (SQLite) of a search campaign with confirmed findings")
-    p.add_argument("--out", required=True, type=absolute, help="the suite file to write (YAML)")
-    p.add_argument("--top", type=int, default=3, help="how many of the best confirmed findings (default 3)")
+    p.add_argument("--out", required=True, type=absolute, metavar="FILE", help="the suite file to write (YAML)")
+    p.add_argument("--top", type=int, default=3, metavar="K", help="how many of the best confirmed findings (default 3)")
     p.add_argument("--minimized", action="store_true",
                    help="add each finding's minimised mission (cpsdiff minimize) where one is stored")
     p.add_argument("--campaign", help="campaign name or id (default: every search campaign in the store)")
