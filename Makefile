@@ -10,7 +10,7 @@ STAMP  := $(VENV)/.setup-stamp
 setup: $(STAMP)
 
 # the C modules setup.py builds (and the header they share): a change to one rebuilds them
-NATIVE := $(wildcard aircraft/*.c aircraft/links/*.c sitl/*.c sitl/control/*.c) aircraft/native.h
+NATIVE := $(wildcard aircraft/*.c aircraft/links/*.c sitl/*.c sitl/*/*.c) aircraft/native.h
 
 $(STAMP): pyproject.toml setup.py $(NATIVE)
 	$(PYTHON) -m venv $(VENV)

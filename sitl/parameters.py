@@ -1,6 +1,6 @@
 """The built-in autopilots' parameters as data: names, defaults and the ranges their real counterparts accept.
 
-One table per built-in (sitl/arducopter_params.py, sitl/px4_params.py), read by the built-in's own
+One table per built-in (sitl/arducopter/params.py, sitl/px4_params.py), read by the built-in's own
 process (sitl/process.py, sitl/cli.py: an override it cannot take ends it at start) and by the
 harness before anything starts (harness/flying/launch.py parse_spec, `builtin:px4?MPC_XY_CRUISE=8`).
 The tables and this module import nothing but the standard library and sitl/core.py, so checking a
@@ -22,7 +22,8 @@ from typing import Mapping
 from sitl.core import Renamed
 
 FLOAT32_MAX = 3.4028234663852886e38      # the largest float32: PARAM_SET / PARAM_VALUE carry a float32
-_TABLES = {"arducopter": "sitl.arducopter_params", "px4": "sitl.px4_params"}
+_TABLES = {"arducopter": "sitl.arducopter.params", "px4": "sitl.px4_params"}
+_SOURCES = {name: module.replace(".", "/") + ".py" for name, module in _TABLES.items()}
 
 
 def _g(x: float) -> str:
@@ -94,7 +95,7 @@ class ParamTable:
         """What to say of a name this built-in does not have (with the closest names it does have)."""
         close = difflib.get_close_matches(name, list(self.defaults) + list(self.renamed), n=2, cutoff=0.75)
         hint = f" (did you mean {' or '.join(close)}?)" if close else ""
-        return f"unknown parameter {name} for the built-in {self.autopilot}{hint} (its parameters: sitl/{self.autopilot}_params.py)"
+        return f"unknown parameter {name} for the built-in {self.autopilot}{hint} (its parameters: {_SOURCES[self.autopilot]})"
 
     def held_problem(self, name: str, value: float) -> str | None:
         """Why this built-in's process cannot hold `name`=`value` at all (a name it does not have, a

@@ -93,7 +93,7 @@ def make_physics(opts: SitlOptions):
 def make_stack(family: Family, home: Home, seed: int):
     """The flight stack of a built-in family."""
     if family.name == "arducopter":
-        from sitl.arducopter import ArduCopterStack
+        from sitl.arducopter.stack import ArduCopterStack
         return ArduCopterStack()
     from sitl.px4 import Px4Stack
     return Px4Stack()

@@ -4,7 +4,6 @@ Every algorithm flies a tiny campaign (the built-in ArduCopter-like and PX4-like
 JSBSim physics, MAVLink ground station), and a `cpsdiff search` process is SIGKILLed in the middle
 of a parallel campaign and resumed: every index 0..N-1 is stored exactly once, the resumed run is
 the campaign an uninterrupted one would have been, and no autopilot process is left behind.
-Skipped until the flight stacks (sitl/arducopter.py, sitl/px4.py) exist.
 """
 from __future__ import annotations
 
@@ -15,8 +14,6 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-
-import pytest
 
 from harness.campaigns import search
 from harness.campaigns.campaign import run_campaign
@@ -31,9 +28,6 @@ REPO = Path(__file__).resolve().parents[1]
 PAPER = load_scenario(REPO / "scenarios" / "paper.yaml")
 CPSDIFF = [sys.executable, "-m", "harness.cli"]
 BASE = 320          # SITL instance numbers of these tests (other suites use the default 0..39)
-
-pytestmark = pytest.mark.skipif(not all((REPO / "sitl" / f).exists() for f in ("arducopter.py", "px4.py")),
-                                reason="flight stacks (sitl/arducopter.py, sitl/px4.py) not there yet")
 
 
 def our_sitl_processes() -> list[int]:

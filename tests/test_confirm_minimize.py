@@ -32,8 +32,6 @@ BASE = 420
 # SERVO_OUTPUT_RAW sample after the disarm is integrated (about 0.02 mAh of ~500), which moves the
 # Diff by < 1e-4. In a 25-campaign study 3 of 109 findings re-flew with that jitter (<= 6.7e-5).
 JITTER = 2e-4
-stacks = pytest.mark.skipif(not all((REPO / "sitl" / f).exists() for f in ("arducopter.py", "px4.py")),
-                            reason="flight stacks (sitl/arducopter.py, sitl/px4.py) not there yet")
 
 LAT, LON = HOME.lat_deg, HOME.lon_deg
 MISSION = Mission((MissionItem(Command.TAKEOFF, LAT, LON, 6.0),
@@ -117,7 +115,6 @@ def flown(tmp_path_factory):
     return db, c.id, ev
 
 
-@stacks
 def test_confirmation_of_the_deterministic_builtins_has_zero_spread(flown):
     db, cid, ev = flown
     lines = []
@@ -131,7 +128,6 @@ def test_confirmation_of_the_deterministic_builtins_has_zero_spread(flown):
         assert all(r.evaluation.a.consumed_mah == ev.a.consumed_mah for r in rows)
 
 
-@stacks
 def test_minimize_keeps_the_share_with_a_valid_shorter_mission(flown, tmp_path):
     db, cid, ev = flown
     steps = []
@@ -152,7 +148,6 @@ def test_minimize_keeps_the_share_with_a_valid_shorter_mission(flown, tmp_path):
         assert home == Home(HOME.lat_deg, HOME.lon_deg, HOME.alt_m)
 
 
-@stacks
 def test_search_confirm_top_and_repeats_override_the_scenario(tmp_path, capsys):
     """`--confirm-top K --confirm-repeats R` re-fly K findings R times whatever the scenario's search.confirm says."""
     import json

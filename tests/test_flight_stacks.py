@@ -14,9 +14,10 @@ import pytest
 from aircraft.geo import Home
 from aircraft.sensors import Sensors
 from aircraft.vehicle import Vehicle
-from sitl.arducopter import ArduCopterStack
+from sitl.arducopter.motors import ardupilot_mix
+from sitl.arducopter.stack import ArduCopterStack
 from sitl.control.mathutil import sqrt_controller
-from sitl.control.mixer import Px4Allocator, ardupilot_mix
+from sitl.control.mixer import Px4Allocator
 from sitl.control.scurve import SCurve, advance_legs
 from sitl.control.velsmooth import VelocitySmoothing
 from sitl.core import Estimate, LandedState, MissionState, NavItem
@@ -208,7 +209,7 @@ def test_arducopter_arming_rules_and_params():
     assert not ok and "armable" in why
     assert s.set_mode("GUIDED")[0] and s.arm()[0]
     assert not s.active                       # armed idle on the ground waiting
-    assert s.set_param("WPNAV_SPEED", 500.0) and s._p_wp_speed == pytest.approx(5.0)
+    assert s.set_param("WPNAV_SPEED", 500.0) and s.copter.wp.wp_speed == pytest.approx(5.0)
     assert not s.set_param("NOPE", 1.0)
     assert s.disarm()[0] and not s.armed
 
@@ -479,44 +480,46 @@ def test_the_c_px4_rate_loop_is_the_python_one_bit_for_bit() -> None:
 
 
 def test_the_c_arducopter_attitude_is_the_python_one_bit_for_bit() -> None:
-    """sitl/_acatt.c against ArduCopterStack._attitude_rate's and _attitude_and_motors' Python: a whole
+    """sitl/arducopter/_acatt.c against sitl/arducopter/attitude.py's and motors.py's Python: a whole
     closed-loop flight with every motor command compared, then random attitude targets, yaw errors
-    beyond +-pi (the wrap) and rates that saturate the square-root controllers (the rate outputs and
-    the shaped attitude compared), then saturating roll, pitch, yaw and throttle demands through the
-    mixer, with and without thrust linearisation (the motors, the limit flags, the mixer's outputs)."""
+    beyond +-pi (the wrap) and rates that saturate the square-root controllers (the rate targets, the
+    rate controller's outputs and the shaped attitude compared), then saturating roll, pitch, yaw and
+    throttle demands through the mixer, with and without thrust linearisation (the motors, the limit
+    flags, the mixer's outputs)."""
     import random
 
-    from sitl import arducopter as arducopter_module
-    if arducopter_module._acatt is None:
-        pytest.skip("sitl/_acatt.c not built (make setup builds it where a C compiler is)")
+    from sitl.arducopter import attitude as attitude_module
+    if attitude_module._acatt is None:
+        pytest.skip("sitl/arducopter/_acatt.c not built (make setup builds it where a C compiler is)")
     (motors_c, c, e), (motors_py, py, _) = (_closed_loop(ArduCopterStack(compiled=k), "arducopter")
                                              for k in (True, False))
-    assert c._c_att is not None and py._c_att is None and motors_c == motors_py
+    c, py = c.copter, py.copter
+    assert c.att._c is not None and py.att._c is None and c.motors._c is not None and py.motors._c is None
+    assert motors_c == motors_py
     rnd = random.Random(6)
     for i in range(3000):
         roll, pitch = rnd.uniform(-0.8, 0.8), rnd.uniform(-0.8, 0.8)
         yaw = rnd.uniform(-3.0 * math.pi, 3.0 * math.pi)
         rate = rnd.uniform(-2.0, 2.0)
-        for s in (c, py):
-            s._roll_t, s._pitch_t, s._yaw_d, s._yaw_rate_d = roll, pitch, yaw, rate
-        a, b = c._attitude_rate(e, 0.0025), py._attitude_rate(e, 0.0025)
+        a, b = (s.att.update(roll, pitch, yaw, rate, e.quat, 0.0025) for s in (c, py))
         assert [x.hex() for x in a] == [x.hex() for x in b], i
-        assert [x.hex() for x in c._att_e + c._att_r] == [x.hex() for x in py._att_e + py._att_r], i
+        assert [x.hex() for x in c.att.euler + c.att.rate] == [x.hex() for x in py.att.euler + py.att.rate], i
+        a, b = (s.rate.update(t, e.gyro, False, i % 3 == 0, 0.0025) for s, t in ((c, a), (py, b)))
+        assert [x.hex() for x in a] == [x.hex() for x in b], i
     # the motor output (ardupilot_mix, the clip, the thrust linearisation) on saturating demands
-    from sitl.arducopter import THROTTLE_UNLIMITED
     limited = 0
     for i in range(4000):
         demand = tuple(rnd.uniform(-1.0, 1.0) for _ in range(3))
         thr, mix, hover = rnd.uniform(-0.1, 1.1), rnd.uniform(0.1, 0.9), rnd.uniform(0.2, 0.6)
         for s in (c, py):
-            s._attitude_rate = lambda est, dt, d=demand: d  # noqa: E731 - the demand as the rate loop's output
-            s._spool, s._thr_out, s._thr_mix, s._thr_hover = THROTTLE_UNLIMITED, thr, mix, hover
+            s.motors.thr_hover = hover
             if i == 2000:                                  # no thrust linearisation (MOT_THST_EXPO 0)
-                s._p_expo_k = None
-        a, b = c._attitude_and_motors(e, 0.0025), py._attitude_and_motors(e, 0.0025)
+                s.motors.expo_k = None
+        a, b = (s.motors.output(thr, *demand, mix) for s in (c, py))
         assert [x.hex() for x in a] == [x.hex() for x in b], i
-        assert c._limits == py._limits and [x.hex() for x in c._out] == [x.hex() for x in py._out], i
-        limited += any(c._limits)
+        assert c.motors.limits == py.motors.limits, i
+        assert [x.hex() for x in c.motors.out] == [x.hex() for x in py.motors.out], i
+        limited += any(c.motors.limits)
     assert limited > 500
 
 
@@ -526,13 +529,14 @@ def test_the_c_pid_is_the_python_one_bit_for_bit() -> None:
     an integrator; the output and every attribute compared by bits."""
     import random
 
+    from sitl.arducopter import copter as copter_module
     from sitl.control import pid as pid_module
     from sitl.control.pid import PID
-    from sitl import arducopter as arducopter_module
-    if arducopter_module._pid is None:
+    if copter_module._pid is None:
         pytest.skip("sitl/control/_pid.c not built (make setup builds it where a C compiler is)")
-    CPID = arducopter_module._pid.PID
-    assert CPID is not PID and ArduCopterStack()._pid_cls is CPID and ArduCopterStack(compiled=False)._pid_cls is PID
+    CPID = copter_module._pid.PID
+    assert CPID is not PID
+    assert ArduCopterStack().copter.pid_cls is CPID and ArduCopterStack(compiled=False).copter.pid_cls is PID
     names = list(PID.__slots__)
     rnd = random.Random(8)
 

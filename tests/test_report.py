@@ -29,8 +29,6 @@ REPO = Path(__file__).resolve().parents[1]
 CPSDIFF = [sys.executable, "-m", "harness.cli"]
 BASE = 420          # SITL instance numbers of these tests (2 workers: 420..499)
 JITTER = 2e-4       # see tests/test_confirm_minimize.py
-stacks = pytest.mark.skipif(not all((REPO / "sitl" / f).exists() for f in ("arducopter.py", "px4.py")),
-                            reason="flight stacks (sitl/arducopter.py, sitl/px4.py) not there yet")
 
 
 def png_size(path: Path) -> tuple[int, int]:
@@ -59,7 +57,6 @@ def stores(tmp_path_factory):
     return d, search("random"), search("ar", "--param", "k=5", "--no-confirm")
 
 
-@stacks
 def test_search_confirms_its_best_inputs_at_the_end(stores):
     d, rnd, ar = stores
     assert "confirmation" not in ar
@@ -79,7 +76,6 @@ def test_search_confirms_its_best_inputs_at_the_end(stores):
         assert st.confirmations(st.campaign(ar["campaign"]).id) == []
 
 
-@stacks
 def test_report_writes_every_figure_the_tables_and_the_best_mission(stores, capsys):
     d, rnd, ar = stores
     out = d / "out"
@@ -143,7 +139,6 @@ def test_summary_averages_best_so_far_at_30_and_100(tmp_path):
     assert "crashed" in (tmp_path / "out" / "report.md").read_text()
 
 
-@stacks
 def test_campaigns_that_tie_on_their_best_diff_make_a_report(tmp_path):
     """random and hcrr start from the same first input: two campaigns whose best Diffs are equal (make compare
     ITER=2 SEEDS=1 crashed comparing them)."""

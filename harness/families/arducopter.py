@@ -237,7 +237,7 @@ def pipelined(spec: ControllerSpec) -> bool:
 
 
 class ArduCopter(Family):
-    """ArduCopter: built-in (sitl/arducopter.py) and real SITL binaries, through the ardupilot-json link."""
+    """ArduCopter: built-in (sitl/arducopter/) and real SITL binaries, through the ardupilot-json link."""
 
     name = "arducopter"
     dialect = ARDUPILOT

@@ -1,118 +1,15 @@
-"""Quad-X mixing with saturation handling, in each family's own way.
+"""Quad-X mixing with saturation handling, PX4's way (the ArduCopter-like's is sitl/arducopter/motors.py).
 
 Canonical motor order (both families): 0 front-right CCW, 1 rear-left CCW, 2 front-left CW,
 3 rear-right CW. Body axes FRD: positive roll lowers the right side, positive pitch raises the nose,
 positive yaw turns the nose right. A CCW propeller's drag torque yaws the body clockwise (positive).
 
-* `ardupilot_mix` follows the logic of ArduPilot's AP_MotorsMatrix::output_armed_stabilizing:
-  factors normalised to +-0.5, roll and pitch always fit, yaw is limited to the headroom left
-  (at least MOT_YAW_HEADROOM), everything is scaled down if it still cannot fit, and throttle
-  gives way to attitude (the "best throttle for attitude" is used when needed).
 * `Px4Allocator` builds a pseudo-inverse allocation from PX4's CA_ROTORn_PX/PY/KM geometry,
   normalises it as ControlAllocationPseudoInverse does, and desaturates sequentially with airmode
   disabled (ControlAllocationSequentialDesaturation): thrust may only be reduced, then roll/pitch are
   reduced, then yaw is added and reduced.
 """
 from __future__ import annotations
-
-# ArduPilot quad X (AP_MotorsMatrix, MOTOR_FRAME_TYPE_X) after normalisation to +-0.5.
-AP_ROLL = (-0.5, 0.5, 0.5, -0.5)
-AP_PITCH = (0.5, -0.5, 0.5, -0.5)
-AP_YAW = (0.5, 0.5, -0.5, -0.5)
-
-
-def ardupilot_mix(throttle: float, roll: float, pitch: float, yaw: float, throttle_avg_max: float,
-                  yaw_headroom: float, out: list) -> tuple[bool, bool, bool, bool]:
-    """Mix into `out` (4 thrusts 0..1). Returns limit flags (rp, yaw, throttle_lower, throttle_upper)."""
-    lim_rp = lim_yaw = lim_lo = lim_hi = False
-    if throttle <= 0.0:
-        throttle = 0.0
-        lim_lo = True
-    if throttle >= 1.0:
-        throttle = 1.0
-        lim_hi = True
-    tam = throttle_avg_max
-    if tam < throttle:
-        tam = throttle
-    elif tam > 1.0:
-        tam = 1.0
-    # roll + pitch (factors +-0.5)
-    r = 0.5 * roll
-    p = 0.5 * pitch
-    m0 = -r + p
-    m1 = r - p
-    m2 = r + p
-    m3 = -r - p
-    # min() / max() of the four, written out (same picks: the first of equal values)
-    rp_low = m1 if m1 < m0 else m0
-    if m2 < rp_low:
-        rp_low = m2
-    if m3 < rp_low:
-        rp_low = m3
-    rp_high = m1 if m1 > m0 else m0
-    if m2 > rp_high:
-        rp_high = m2
-    if m3 > rp_high:
-        rp_high = m3
-    if rp_high - rp_low > 1.0 or tam < -rp_low:
-        lim_rp = True
-    best = 0.5 if tam > 0.5 else tam
-    yaw_allowed = yaw_headroom
-    room = best + rp_low
-    r2 = 1.0 - (best + rp_high)
-    if r2 < room:
-        room = r2
-    if room > yaw_allowed:
-        yaw_allowed = room
-    y = 0.5 * yaw
-    if y > yaw_allowed:
-        y = yaw_allowed
-        lim_yaw = True
-    elif y < -yaw_allowed:
-        y = -yaw_allowed
-        lim_yaw = True
-    m0 += y
-    m1 += y
-    m2 -= y
-    m3 -= y
-    lo = m1 if m1 < m0 else m0
-    if m2 < lo:
-        lo = m2
-    if m3 < lo:
-        lo = m3
-    hi = m1 if m1 > m0 else m0
-    if m2 > hi:
-        hi = m2
-    if m3 > hi:
-        hi = m3
-    scale = 1.0
-    if hi - lo > 1.0:
-        scale = 1.0 / (hi - lo)
-    if tam + lo < 0.0:
-        s2 = -tam / lo
-        if s2 < scale:
-            scale = s2
-    hi *= scale
-    lo *= scale
-    best = -lo
-    adj = throttle - best
-    if scale < 1.0:
-        lim_rp = lim_yaw = True
-        if adj > 0.0:
-            lim_hi = True
-        adj = 0.0
-    elif adj < 0.0:
-        adj = 0.0
-    elif adj > 1.0 - (best + hi):
-        adj = 1.0 - (best + hi)
-        lim_hi = True
-    base = best + adj
-    out[0] = base + scale * m0
-    out[1] = base + scale * m1
-    out[2] = base + scale * m2
-    out[3] = base + scale * m3
-    return lim_rp, lim_yaw, lim_lo, lim_hi
-
 
 def _inv4(m):
     """Inverse of a 4x4 matrix (list of rows) by Gauss-Jordan elimination."""

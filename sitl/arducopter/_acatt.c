@@ -1,13 +1,14 @@
-/* The ArduCopter-like stack's 400 Hz attitude controller and motor output in C: sitl/arducopter.py
- * ArduCopterStack._attitude_rate up to its rate PIDs (the Euler input shaping, the attitude error,
- * the square-root angle controllers and the feed-forward), and the tail of _attitude_and_motors
- * (sitl/control/mixer.py ardupilot_mix, the clip and the thrust linearisation), with the same
+/* The ArduCopter-like's 400 Hz attitude controller and motor output in C: sitl/arducopter/attitude.py
+ * AttitudeControl.update (the Euler input shaping, the attitude error, the square-root angle
+ * controllers and the feed-forward; upstream AC_AttitudeControl.cpp at ArduPilot 90700977), and
+ * sitl/arducopter/motors.py Motors.output (ardupilot_mix, the clip and the thrust linearisation;
+ * AP_MotorsMatrix.cpp, AP_MotorsMulticopter.cpp), with the same
  * operations in the same order, so the rate targets, the shaped attitude, the limit flags and the
  * motor commands are the Python ones bit for bit.
  *
  * attitude(sq, ae, ar, tc_p, acc_max, roll_t, pitch_t, yaw_d, yaw_rate_d, slew_yaw, quat, ang_p, dt)
  *   -> (rt_p, rt_q, rt_r)
- * sq: the six (limit, offset, weight) triples of the square-root controllers (_p_att_sq); ae, ar:
+ * sq: the six (limit, offset, weight) triples of the square-root controllers (AttitudeControl._sq); ae, ar:
  * the shaped Euler angles and rates (lists of 3 floats, written in place as the Python writes them).
  *
  * Why the values are the same: doubles with -ffp-contract=off, Python's left-to-right evaluation
@@ -40,7 +41,7 @@ static double wrap(double x)
     return x;
 }
 
-/* sqrt_controller written out as _attitude_rate does: (l, h, w) of sq, the linear gain k */
+/* sitl/control/mathutil.py sqrt_controller for a positive gain and limit: (l, h, w) of sq, the linear gain k */
 static double sqrt_ctl(double x, double l, double h, double w, double k, double dt)
 {
     double d;
@@ -177,7 +178,7 @@ static PyObject *attitude(PyObject *self, PyObject *const *args, Py_ssize_t narg
     return Py_BuildValue("(ddd)", rt_p, rt_q, rt_r);
 }
 
-/* ardupilot_mix of sitl/control/mixer.py: out (4) and the limit flags (rp, yaw, throttle lower, upper) */
+/* ardupilot_mix of sitl/arducopter/motors.py: out (4) and the limit flags (rp, yaw, throttle lower, upper) */
 static void mix(double throttle, double roll, double pitch, double yaw, double tam, double yaw_headroom,
                 double *out, int *lim)
 {
@@ -252,7 +253,7 @@ static void mix(double throttle, double roll, double pitch, double yaw, double t
 }
 
 /* motors(thr, roll, pitch, yaw, tam, headroom, out, expo_k, spin_min, spin_max) -> (limits, motors):
- * the tail of ArduCopterStack._attitude_and_motors: ardupilot_mix into out (a list of 4, written in
+ * the tail of Motors.output: ardupilot_mix into out (a list of 4, written in
  * place), then the clip to 0..1 and the thrust linearisation (expo_k: (a, b, c, k) or None) */
 static PyObject *motors(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
@@ -295,15 +296,15 @@ static PyObject *motors(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 static PyMethodDef methods[] = {
     {"motors", (PyCFunction)(void (*)(void))motors, METH_FASTCALL,
      "motors(thr, roll, pitch, yaw, tam, headroom, out, expo_k, spin_min, spin_max) -> (limits, motors): "
-     "ardupilot_mix and the thrust linearisation of ArduCopterStack._attitude_and_motors, in C"},
+     "ardupilot_mix and the thrust linearisation of sitl/arducopter/motors.py Motors.output, in C"},
     {"attitude", (PyCFunction)(void (*)(void))attitude, METH_FASTCALL,
      "attitude(sq, ae, ar, tc_p, acc_max, roll_t, pitch_t, yaw_d, yaw_rate_d, slew_yaw, quat, ang_p, dt) -> "
-     "(rt_p, rt_q, rt_r): ArduCopterStack._attitude_rate before its rate PIDs, in C"},
+     "(rt_p, rt_q, rt_r): sitl/arducopter/attitude.py AttitudeControl.update, in C"},
     {NULL, NULL, 0, NULL},
 };
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_acatt",
-                                    "The ArduCopter-like attitude controller and motor output in C (see sitl/arducopter.py).", -1,
+                                    "The ArduCopter-like attitude controller and motor output in C (see sitl/arducopter/).", -1,
                                     methods};
 
 PyMODINIT_FUNC PyInit__acatt(void)

@@ -1,18 +1,20 @@
 """The built-in ArduCopter-like's parameters: MAVLink names, defaults (ArduPilot units) and the ranges
 ArduCopter documents for them.
 
+Follows the parameter tables (var_info) of ArduPilot 90700977: libraries/AC_WPNav/AC_WPNav.cpp
+(WPNAV_*), AC_WPNav/AC_Loiter.cpp (LOIT_*), AC_AttitudeControl/AC_PosControl.cpp (PSC_*),
+AC_AttitudeControl/AC_AttitudeControl.cpp and AC_AttitudeControl_Multi.cpp (ATC_*),
+AP_Motors/AP_MotorsMulticopter.cpp (MOT_*), ArduCopter/Parameters.cpp (ANGLE_MAX, WP_YAW_BEHAVIOR,
+LAND_*, RTL_*, AUTO_OPTIONS, DISARM_DELAY), AP_Mission/AP_Mission.cpp (MIS_OPTIONS),
+AP_Arming/AP_Arming.cpp (ARMING_CHECK).
+
 Data only (sitl/parameters.py reads it for the built-in process and for the harness's SPEC checks;
-sitl/arducopter.py flies by it). Ranges are ArduPilot's own parameter documentation, the @Range
-(or, where there is none, the @Values / @Bitmask) comments beside each parameter in the source of
-the series the built-in follows (Copter 4.6 / master of July 2025, the shared build 90700977):
-libraries/AC_WPNav/AC_WPNav.cpp (WPNAV_*), AC_WPNav/AC_Loiter.cpp (LOIT_*),
-AC_AttitudeControl/AC_PosControl.cpp (PSC_*), AC_AttitudeControl/AC_AttitudeControl.cpp and
-AC_AttitudeControl_Multi.cpp (ATC_*), AP_Motors/AP_MotorsMulticopter.cpp (MOT_*),
-ArduCopter/Parameters.cpp (ANGLE_MAX, WP_YAW_BEHAVIOR, LAND_*, RTL_*, AUTO_OPTIONS, DISARM_DELAY),
-AP_Mission/AP_Mission.cpp (MIS_OPTIONS), AP_Arming/AP_Arming.cpp (ARMING_CHECK). ArduPilot's own
-code does not enforce @Range (it is what Mission Planner and QGroundControl hold a user to); the
-built-in does, so that a value no ground station would send is refused before it is flown into a
-timeout that looks like a finding.
+the modules of sitl/arducopter/ fly by it). Ranges are ArduPilot's own parameter documentation, the
+@Range (or, where there is none, the @Values / @Bitmask) comments beside each parameter in those
+files (Copter 4.6 / master of July 2025, the shared build). ArduPilot's own code does not enforce
+@Range (it is what Mission Planner and QGroundControl hold a user to); the built-in does, so that a
+value no ground station would send is refused before it is flown into a timeout that looks like a
+finding.
 """
 from __future__ import annotations
 
