@@ -4,7 +4,7 @@
 * aircraft/_vehicle.c: Vehicle.step's JSBSim step and state read;
 * aircraft/_sensors.c: the sensor model's per-step readings;
 * sitl/_estimator.c: the built-ins' Estimator.update;
-* sitl/_px4rate.c: the PX4-like stack's attitude and rate controllers and allocation;
+* sitl/px4/_px4rate.c: the PX4-like's attitude and rate controllers and allocation;
 * sitl/arducopter/_acatt.c: the ArduCopter-like's attitude controller and motor output;
 * sitl/control/_pid.c: the PID building block;
 * aircraft/native.h: the helpers they share (aircraft/native.py loads the modules).
@@ -28,5 +28,5 @@ def _ext(name: str, libm: bool = False) -> Extension:
 
 
 setup(ext_modules=[_ext("aircraft.links._json32"), _ext("aircraft._vehicle", libm=True),
-                   _ext("aircraft._sensors", libm=True), _ext("sitl._estimator"), _ext("sitl._px4rate", libm=True),
+                   _ext("aircraft._sensors", libm=True), _ext("sitl._estimator"), _ext("sitl.px4._px4rate", libm=True),
                    _ext("sitl.arducopter._acatt", libm=True), _ext("sitl.control._pid")])

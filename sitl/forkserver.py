@@ -32,7 +32,7 @@ from sitl.parent_death import die_with_parent
 # The modules a child may run, and the function called with its arguments (what `python -m M` runs).
 ENTRY_POINTS = {"sitl": "sitl.cli:main", "aircraft.bridge": "aircraft.bridge:main"}
 # Imported up front: what the entry points import when they run (the cost a fork saves).
-WARM_IMPORTS = ("sitl.process", "sitl.arducopter.stack", "sitl.px4", "sitl.mavlink.server", "sitl.physics_client",
+WARM_IMPORTS = ("sitl.process", "sitl.arducopter.stack", "sitl.px4.stack", "sitl.mavlink.server", "sitl.physics_client",
                 "aircraft.vehicle", "aircraft.sensors", "sitl.estimator", "aircraft.bridge",
                 "aircraft.links.ardupilot_json", "aircraft.links.px4_hil")
 READY = "cpsdiff-forkserver: ready"

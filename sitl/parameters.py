@@ -1,6 +1,6 @@
 """The built-in autopilots' parameters as data: names, defaults and the ranges their real counterparts accept.
 
-One table per built-in (sitl/arducopter/params.py, sitl/px4_params.py), read by the built-in's own
+One table per built-in (sitl/arducopter/params.py, sitl/px4/params.py), read by the built-in's own
 process (sitl/process.py, sitl/cli.py: an override it cannot take ends it at start) and by the
 harness before anything starts (harness/flying/launch.py parse_spec, `builtin:px4?MPC_XY_CRUISE=8`).
 The tables and this module import nothing but the standard library and sitl/core.py, so checking a
@@ -22,7 +22,7 @@ from typing import Mapping
 from sitl.core import Renamed
 
 FLOAT32_MAX = 3.4028234663852886e38      # the largest float32: PARAM_SET / PARAM_VALUE carry a float32
-_TABLES = {"arducopter": "sitl.arducopter.params", "px4": "sitl.px4_params"}
+_TABLES = {"arducopter": "sitl.arducopter.params", "px4": "sitl.px4.params"}
 _SOURCES = {name: module.replace(".", "/") + ".py" for name, module in _TABLES.items()}
 
 

@@ -95,7 +95,7 @@ def make_stack(family: Family, home: Home, seed: int):
     if family.name == "arducopter":
         from sitl.arducopter.stack import ArduCopterStack
         return ArduCopterStack()
-    from sitl.px4 import Px4Stack
+    from sitl.px4.stack import Px4Stack
     return Px4Stack()
 
 

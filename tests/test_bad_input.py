@@ -763,10 +763,10 @@ def test_builtin_parameter_tables_cover_every_parameter_and_take_every_default()
     """Each built-in's table has a range for every parameter it knows and none other, every default is a
     value its range takes, and the flight stacks fly by the same defaults."""
     import sitl.arducopter.stack
-    import sitl.px4
+    import sitl.px4.stack
     from sitl.parameters import table
 
-    for name, stack in (("arducopter", sitl.arducopter.stack.ArduCopterStack), ("px4", sitl.px4.Px4Stack)):
+    for name, stack in (("arducopter", sitl.arducopter.stack.ArduCopterStack), ("px4", sitl.px4.stack.Px4Stack)):
         tab = table(name)
         assert set(tab.ranges) == set(tab.defaults) == set(stack().params), name
         assert {p: tab.problem(p, v) for p, v in tab.defaults.items() if tab.problem(p, v)} == {}, name

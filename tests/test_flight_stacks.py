@@ -17,12 +17,12 @@ from aircraft.vehicle import Vehicle
 from sitl.arducopter.motors import ardupilot_mix
 from sitl.arducopter.stack import ArduCopterStack
 from sitl.control.mathutil import sqrt_controller
-from sitl.control.mixer import Px4Allocator
 from sitl.control.scurve import SCurve, advance_legs
 from sitl.control.velsmooth import VelocitySmoothing
 from sitl.core import Estimate, LandedState, MissionState, NavItem
 from sitl.estimator import Estimator
-from sitl.px4 import Px4Stack
+from sitl.px4.control_allocator import Px4Allocator
+from sitl.px4.stack import Px4Stack
 
 HOME = Home(47.397742, 8.545594, 488.0)
 TAKEOFF, WAYPOINT, LOITER_TIME, RTL, LAND, CHANGE_SPEED = 22, 16, 19, 20, 21, 178
@@ -221,7 +221,7 @@ def test_px4_mission_start_arms_and_numbering():
     assert s.mission_state == MissionState.NOT_STARTED and s.mission_seq == 0
     assert s.start_mission(0)[0]
     assert s.armed and s.mode == "AUTO.MISSION" and s.active
-    assert s.set_param("MPC_XY_CRUISE", 8.0) and s._cruise == 8.0
+    assert s.set_param("MPC_XY_CRUISE", 8.0) and s.m.triplet.cruise == 8.0
 
 
 # ---------------------------------------------------------------------------------------- flights
@@ -433,32 +433,35 @@ def _closed_loop(stack, family: str, steps: int = 16000) -> tuple[list, object, 
 
 
 def test_the_c_px4_rate_loop_is_the_python_one_bit_for_bit() -> None:
-    """sitl/_px4rate.c against Px4Stack._rate_and_allocate's and _attitude's Python: a whole closed-loop
-    flight with every motor command compared, then random rate setpoints and thrusts that saturate the
-    allocation (the integrators and saturation flags compared after each step), then random attitudes,
-    setpoints (opposite thrust axes among them) and yaw rates through the attitude controller."""
+    """sitl/px4/_px4rate.c against sitl/px4/mc_rate_control.py with control_allocator.py, and against
+    mc_att_control.py: a whole closed-loop flight with every motor command compared, then random rate
+    setpoints and thrusts that saturate the allocation (the integrators and saturation flags compared
+    after each step), then random attitudes, setpoints (opposite thrust axes among them) and yaw rates
+    through the attitude controller."""
     import random
 
-    from sitl import px4 as px4_module
-    if px4_module._px4rate is None:
-        pytest.skip("sitl/_px4rate.c not built (make setup builds it where a C compiler is)")
+    from sitl.px4 import stack as stack_module
+    if stack_module._px4rate is None:
+        pytest.skip("sitl/px4/_px4rate.c not built (make setup builds it where a C compiler is)")
     (motors_c, c, _), (motors_py, py, _) = (_closed_loop(Px4Stack(compiled=k), "px4") for k in (True, False))
     assert c._c_rate is not None and py._c_rate is None and motors_c == motors_py
+    assert c.m.att_control._c is not None and py.m.att_control._c is None
     rnd = random.Random(4)
-    c._landed = py._landed = False
-    c._airborne = py._airborne = True
+    c.m.land.landed = py.m.land.landed = False
+    c.m.takeoff.airborne = py.m.takeoff.airborne = True
     saturated = 0
     for i in range(3000):
         sp = tuple(rnd.uniform(-8.0, 8.0) for _ in range(3))
         gyro = tuple(rnd.uniform(-6.0, 6.0) for _ in range(3))
         thrust = rnd.choice((rnd.uniform(0.0, 1.0), rnd.uniform(0.9, 1.0), rnd.uniform(0.0, 0.05)))
         for s in (c, py):
-            s._rate_sp, s._gyro_f, s._thrust = sp, gyro, thrust
+            s.m.att_control.rate_sp, s.m.rate_control.gyro, s.m.pos_control.thrust = sp, gyro, thrust
         a, b = c._rate_and_allocate(0.0025), py._rate_and_allocate(0.0025)
         assert [x.hex() for x in a] == [x.hex() for x in b], i
-        assert [x.hex() for x in c._rate_int] == [x.hex() for x in py._rate_int], i
-        assert c._alloc.sat_pos == py._alloc.sat_pos and c._alloc.sat_neg == py._alloc.sat_neg, i
-        saturated += any(c._alloc.sat_pos) or any(c._alloc.sat_neg)
+        assert [x.hex() for x in c.m.rate_control.integral] == [x.hex() for x in py.m.rate_control.integral], i
+        ca, pa = c.m.allocator, py.m.allocator
+        assert ca.sat_pos == pa.sat_pos and ca.sat_neg == pa.sat_neg, i
+        saturated += any(ca.sat_pos) or any(ca.sat_neg)
     assert saturated > 100
 
     def unit_quat() -> tuple[float, float, float, float]:
@@ -471,12 +474,9 @@ def test_the_c_px4_rate_loop_is_the_python_one_bit_for_bit() -> None:
         if i % 7 == 0:
             q_sp = (q[0], -q[1], -q[2], q[3])                # near-opposite thrust axes
         ys = rnd.choice((0.0, rnd.uniform(-3.0, 3.0)))
-        for s in (c, py):
-            s._q_sp, s._yawspeed_sp = q_sp, ys
-        est = Estimate(0.0, (0.0,) * 3, (0.0,) * 3, q)
-        c._attitude(est)
-        py._attitude(est)
-        assert [x.hex() for x in c._rate_sp] == [x.hex() for x in py._rate_sp], i
+        c.m.att_control.update(q, q_sp, ys)
+        py.m.att_control.update(q, q_sp, ys)
+        assert [x.hex() for x in c.m.att_control.rate_sp] == [x.hex() for x in py.m.att_control.rate_sp], i
 
 
 def test_the_c_arducopter_attitude_is_the_python_one_bit_for_bit() -> None:

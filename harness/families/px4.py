@@ -279,7 +279,7 @@ def prepare_px4(spec: ControllerSpec, instance: int, gcs_port: int, workdir: str
 
 
 class Px4(Family):
-    """PX4: built-in (sitl/px4.py) and real SITL builds, through the px4-hil link."""
+    """PX4: built-in (sitl/px4/) and real SITL builds, through the px4-hil link."""
 
     name = "px4"
     dialect = PX4

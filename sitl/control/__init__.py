@@ -5,7 +5,6 @@
 * shaping: ArduPilot-style jerk-limited kinematic input shaping (pos/vel/accel)
 * scurve: ArduPilot-style jerk-limited straight legs with corner blending
 * velsmooth: PX4-style jerk-limited velocity smoothing with time synchronisation
-* mixer: quad-X mixing with saturation handling (ArduPilot and PX4 strategies)
 """
 from .mathutil import GRAVITY, constrain, wrap_pi, sqrt_controller, kinematic_limit  # noqa: F401
 from .pid import PID  # noqa: F401

@@ -1,5 +1,8 @@
-/* The PX4-like stack's inner loops in C: sitl/px4.py Px4Stack._rate_and_allocate (400 Hz, past its
- * spool-up test) with sitl/control/mixer.py Px4Allocator.allocate, and Px4Stack._attitude (200 Hz),
+/* The PX4-like's inner loops in C: sitl/px4/mc_rate_control.py RateControl.update (400 Hz; upstream
+ * src/lib/rate_control/rate_control.cpp at PX4 02e73e3b) with sitl/px4/control_allocator.py
+ * Px4Allocator.allocate (ControlAllocationSequentialDesaturation.cpp), as sitl/px4/stack.py
+ * Px4Stack._rate_and_allocate calls them past its spool-up test, and sitl/px4/mc_att_control.py
+ * AttitudeControl.update (200 Hz; AttitudeControl.cpp),
  * with the same operations in the same order, so the motor commands, integrators, saturation flags
  * and rate setpoints are the Python ones bit for bit.
  *
@@ -19,7 +22,7 @@
 #include "native.h"
 #include <math.h>
 
-/* Px4Allocator._gain */
+/* control_allocator.py Px4Allocator._gain */
 static double gain(const double *v, const double *sp, double lo, double hi)
 {
     double kmin = 0.0, kmax = 0.0;
@@ -130,7 +133,7 @@ static void allocate(double roll, double pitch, double yaw, double thrust, const
     }
 }
 
-/* one axis of the integrator update in _rate_and_allocate */
+/* mc_rate_control.py integrate_axis: one axis of the integrator update */
 static double integrate_axis(double i_, double e, double ri, double lim, int sat_p, int sat_n, double dt)
 {
     if (sat_p && e > 0.0)
@@ -272,7 +275,7 @@ static double clampm(double r, double m)
     return r < -m ? -m : (r > m ? m : r);
 }
 
-/* attitude(q, q_sp, yaw_w, att_p, yawspeed_sp, rate_max) -> rate_sp: Px4Stack._attitude */
+/* attitude(q, q_sp, yaw_w, att_p, yawspeed_sp, rate_max) -> rate_sp: mc_att_control.py AttitudeControl.update */
 static PyObject *attitude(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
     if (nargs != 6) {
@@ -336,15 +339,15 @@ static PyObject *attitude(PyObject *self, PyObject *const *args, Py_ssize_t narg
 
 static PyMethodDef methods[] = {
     {"attitude", (PyCFunction)(void (*)(void))attitude, METH_FASTCALL,
-     "attitude(q, q_sp, yaw_w, att_p, yawspeed_sp, rate_max) -> rate_sp: Px4Stack._attitude in C"},
+     "attitude(q, q_sp, yaw_w, att_p, yawspeed_sp, rate_max) -> rate_sp: sitl/px4/mc_att_control.py in C"},
     {"rate_and_allocate", (PyCFunction)(void (*)(void))rate_and_allocate, METH_FASTCALL,
      "rate_and_allocate(rate_sp, gyro_f, ang_acc, rk, rp, rd, rff, rate_int, ri, rlim, integrate, dt, thrust, "
-     "mr, mp, my, mt, sat_pos, sat_neg, out) -> (rate_int, motors): Px4Stack._rate_and_allocate in C"},
+     "mr, mp, my, mt, sat_pos, sat_neg, out) -> (rate_int, motors): sitl/px4/mc_rate_control.py and control_allocator.py in C"},
     {NULL, NULL, 0, NULL},
 };
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_px4rate",
-                                    "The PX4-like rate controller and allocation in C (see sitl/px4.py).", -1,
+                                    "The PX4-like rate controller and allocation in C (see sitl/px4/).", -1,
                                     methods};
 
 PyMODINIT_FUNC PyInit__px4rate(void)

@@ -1,7 +1,13 @@
 """The built-in PX4-like's parameters: names, defaults (PX4 units) and the ranges the real PX4 takes.
 
+Follows the parameter definitions of PX4 02e73e3b (src/modules/mc_pos_control/*_params.yaml,
+mc_att_control/mc_att_control_params.c, mc_rate_control/mc_rate_control_params.c, navigator,
+commander, land_detector, sensors' IMU_* and control_allocator's CA_*) with the multicopter airframe
+defaults of ROMFS/px4fmu_common/init.d/rc.mc_defaults and the IRIS rotor geometry of
+ROMFS/px4fmu_common/init.d-posix/airframes/10016_none_iris.
+
 Data only (sitl/parameters.py reads it for the built-in process and for the harness's SPEC checks;
-sitl/px4.py flies by it). Ranges are the min / max (and, for an enumeration, the values) of the
+the modules of sitl/px4/ fly by it). Ranges are the min / max (and, for an enumeration, the values) of the
 parameter metadata of the build the built-in follows: PX4-Autopilot main 02e73e3b6f48 (2026-03-02),
 ../shared/autopilots/px4-main/parameters.json.xz, the same metadata cpsdiff holds a real PX4 SPEC
 to (harness/families/px4.py check_px4_params). A bound the metadata leaves open is open here too.

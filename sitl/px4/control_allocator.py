@@ -1,15 +1,20 @@
-"""Quad-X mixing with saturation handling, PX4's way (the ArduCopter-like's is sitl/arducopter/motors.py).
+"""Control allocation of the PX4-like: torques and thrust to four motors, desaturated in PX4's order.
+
+Follows src/modules/control_allocator/ControlAllocation/ControlAllocationPseudoInverse.cpp (the
+effectiveness of the CA_ROTORn_PX/PY/KM geometry inverted, its columns normalised as
+updateControlAllocationMatrixScale does) and ControlAllocationSequentialDesaturation.cpp (airmode off:
+thrust may only be reduced, then roll and pitch are reduced, then yaw is added and reduced, with 15 %
+headroom above full, then thrust reduced again) at PX4 02e73e3b. Outputs are used linearly
+(THR_MDL_FAC 0).
 
 Canonical motor order (both families): 0 front-right CCW, 1 rear-left CCW, 2 front-left CW,
 3 rear-right CW. Body axes FRD: positive roll lowers the right side, positive pitch raises the nose,
 positive yaw turns the nose right. A CCW propeller's drag torque yaws the body clockwise (positive).
 
-* `Px4Allocator` builds a pseudo-inverse allocation from PX4's CA_ROTORn_PX/PY/KM geometry,
-  normalises it as ControlAllocationPseudoInverse does, and desaturates sequentially with airmode
-  disabled (ControlAllocationSequentialDesaturation): thrust may only be reduced, then roll/pitch are
-  reduced, then yaw is added and reduced.
+`allocate` also runs in C, with the rate controller, where `make setup` built sitl/px4/_px4rate.c.
 """
 from __future__ import annotations
+
 
 def _inv4(m):
     """Inverse of a 4x4 matrix (list of rows) by Gauss-Jordan elimination."""
@@ -35,6 +40,7 @@ class Px4Allocator:
 
     def __init__(self, px, py, km, ct: float = 6.5):
         self.configure(px, py, km, ct)
+        self.out = [0.0, 0.0, 0.0, 0.0]            # the motors of the last allocation (actuator_motors)
         self.sat_pos = [False, False, False]
         self.sat_neg = [False, False, False]
 
