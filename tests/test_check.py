@@ -5,7 +5,7 @@
   per entry), and `cpsdiff report` shows the check;
 * a planted regression (the built-in PX4-like at its slowest cruise): `regression` on the entries with
   a leg, `same` on a hover, exit 1, the JUnit failure names the entry and the change;
-* a candidate that crashes (a hard landing) or times out (a slow cruise against a fixed budget):
+* a candidate that crashes (tilting beyond the scenario's limit) or times out (a slow cruise against a fixed budget):
   `regression` on that entry whatever the energy; a baseline that fails: `baseline-failed`;
 * `cpsdiff suite` from a campaign's confirmed findings and its minimised mission: a suite that
   check flies, whose baseline and candidate energies are the campaign's stored ones (built-ins);
@@ -69,13 +69,14 @@ missions:
     - {command: LOITER_TIME, north: 0, alt: 10, time: 5}
     - {command: LAND}
 """
-# a hard landing is a crash here (2.5 m/s), and the 120 m leg must be flown within 60 s of simulation
+# tilting beyond 35 degrees is a crash here (the baseline's cruise tilts less), and the 120 m leg must be
+# flown within 60 s of simulation
 CRASH = """name: crash
 home: {lat: 40.4222, lon: -86.9322, alt: 180.0}
-budgets: {wall_time_s: 120, impact_speed_mps: 2.5}
-fence: {lat_deg: [40.4220, 40.4226], lon_deg: [-86.9325, -86.9319], alt_m: [5, 20]}
+budgets: {wall_time_s: 120, tilt_max_deg: 35}
+fence: {lat_deg: [40.4215, 40.4245], lon_deg: [-86.9325, -86.9319], alt_m: [5, 20]}
 missions:
-  hop: [{command: TAKEOFF, alt: 10}, {command: WAYPOINT, north: 30, alt: 10}, {command: LAND}]
+  leg: [{command: TAKEOFF, alt: 10}, {command: WAYPOINT, north: 120, alt: 10}, {command: LAND}]
 """
 TIMEOUT = """name: timeout
 home: {lat: 40.4222, lon: -86.9322, alt: 180.0}
@@ -86,7 +87,7 @@ missions:
   long: [{command: TAKEOFF, alt: 10}, {command: WAYPOINT, north: 200, alt: 10}, {command: LAND}]
 """
 SLOW = "builtin:px4?MPC_XY_CRUISE=3"                       # the slowest cruise PX4 takes: more energy on a leg
-HARD_LANDING = "builtin:px4?MPC_LAND_SPEED=6&MPC_Z_VEL_MAX_DN=4&MPC_LAND_ALT1=2&MPC_LAND_ALT2=1"
+AGGRESSIVE = "builtin:px4?MPC_XY_CRUISE=20&MPC_ACC_HOR=15&MPC_ACC_HOR_MAX=15&MPC_TILTMAX_AIR=70&MPC_JERK_AUTO=80"
 
 
 def _cli(*args: str, timeout: float = 1800.0, cwd: Path = REPO) -> subprocess.CompletedProcess:
@@ -204,13 +205,14 @@ def test_a_candidate_that_crashes_or_times_out_is_a_regression(tmp_path):
                              "  - {name: timeout, scenario: timeout, mission: leg}\n"
                              "  - {name: too-long, scenario: timeout, mission: long}\n",
                    {"crash": CRASH, "timeout": TIMEOUT})
-    hard = _check(suite, tmp_path / "a.db", "--baseline", "builtin:px4", "--candidate", HARD_LANDING, "--json")
+    hard = _check(suite, tmp_path / "a.db", "--baseline", "builtin:px4", "--candidate", AGGRESSIVE, "--json")
     slow = _check(suite, tmp_path / "b.db", "--baseline", "builtin:px4", "--candidate", SLOW, "--json")
     assert hard.returncode == 1 and slow.returncode == 1, (hard.stderr[-2000:], slow.stderr[-2000:])
     h = {e["name"]: e for e in json.loads(hard.stdout)["entries"]}
     s = {e["name"]: e for e in json.loads(slow.stdout)["entries"]}
     assert h["crash"]["verdict"] == "regression" and h["crash"]["candidate"]["statuses"] == ["crashed"]
     assert "the candidate failed in 1 of 1 flights (crashed 1)" in h["crash"]["reason"]
+    assert "tilt" in h["crash"]["candidate"]["failures"][0]
     assert s["timeout"]["verdict"] == "regression" and s["timeout"]["candidate"]["statuses"] == ["timeout"]
     assert s["timeout"]["baseline"]["statuses"] == ["ok"]
     # the 200 m leg does not fit the budget at the baseline's cruise either: nothing to compare, nothing worse
