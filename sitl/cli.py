@@ -1,4 +1,7 @@
-"""`cpsdiff sitl` / `python -m sitl`: start one built-in autopilot as its own SITL process."""
+"""`cpsdiff sitl` / `python -m sitl`: start one built-in autopilot as its own SITL process.
+
+cpsdiff's own command line (no upstream counterpart).
+"""
 from __future__ import annotations
 
 import argparse

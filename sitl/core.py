@@ -1,5 +1,8 @@
 """The contract between a built-in autopilot's flight stack and its MAVLink/process shell.
 
+cpsdiff's own (no upstream counterpart); the MAV_CMD numbers and the MAV_LANDED_STATE and
+MISSION_STATE values are MAVLink's (message_definitions/v1.0/common.xml).
+
 The shell (sitl/mavlink/, sitl/process.py) owns sockets, the lockstep clock, physics and
 sensors, and the MAVLink encodings of each family. A flight stack (one package per family:
 sitl/arducopter/, sitl/px4/) owns modes, arming rules, mission execution, navigation and control.

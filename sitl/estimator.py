@@ -6,8 +6,9 @@ What this estimator does (and does not):
   perfect attitude, so their differences come from their control designs.
 * Angular rate and specific force come from the IMU model (`Sensors.imu`): seeded noise and
   whatever bias the sensor model applies, every step.
-* Position and velocity come from a third-order complementary filter (in the spirit of ArduPilot's
-  old AP_InertialNav): the IMU's specific force, rotated to NED with the attitude and corrected for
+* Position and velocity come from a third-order complementary filter (after ArduPilot's former
+  libraries/AP_InertialNav/AP_InertialNav.cpp, ArduPilot 3.x; neither 90700977 nor PX4 02e73e3b
+  runs one: they run EKF3 and EKF2, which are not modelled): the IMU's specific force, rotated to NED with the attitude and corrected for
   gravity, propagates velocity and position every step; GPS fixes (`Sensors.gps`, 10 Hz by default)
   correct horizontal position and velocity, the barometer (`Sensors.baro`) corrects altitude.
   Time constants: 2.5 s horizontally, 3 s vertically. Deterministic for a given sensor seed.
@@ -32,6 +33,20 @@ from sitl.core import Estimate
 _estimator = native.load("sitl._estimator")     # Estimator.update in C (setup.py; optional: else Python)
 
 G = 9.80665
+
+
+def predict(p: float, v: float, c: float, ac: float, e: float, k1: float, k2: float, k3: float, acc: float,
+            dt: float, hdt2: float) -> tuple[float, float, float, float]:
+    """One axis of the filter's step: the last fix's error e corrects the acceleration ac, the velocity and
+    the position correction c (gains k1..k3), then position and velocity integrate acc + ac over dt
+    (hdt2 = dt^2 / 2). Returns (p, v, c, ac)."""
+    ac += e * k3
+    v += e * k2
+    c += e * k1
+    a = acc + ac
+    p += v * dt + a * hdt2
+    v += a * dt
+    return p, v, c, ac
 
 
 class Estimator:
@@ -124,24 +139,9 @@ class Estimator:
             g1, g2, g3, h1, h2, h3 = self._g
             hdt2 = 0.5 * dt * dt
             # third-order complementary filter, each axis: corrections from the last error, then propagation
-            an_c += en * g3
-            vn += en * g2
-            cn += en * g1
-            a = an + an_c
-            pn += vn * dt + a * hdt2
-            vn += a * dt
-            ae_c += ee * g3
-            ve += ee * g2
-            ce += ee * g1
-            a = ae + ae_c
-            pe += ve * dt + a * hdt2
-            ve += a * dt
-            ad_c += ed * h3
-            vd += ed * h2
-            cd += ed * h1
-            a = ad + ad_c
-            pd += vd * dt + a * hdt2
-            vd += a * dt
+            pn, vn, cn, an_c = predict(pn, vn, cn, an_c, en, g1, g2, g3, an, dt, hdt2)
+            pe, ve, ce, ae_c = predict(pe, ve, ce, ae_c, ee, g1, g2, g3, ae, dt, hdt2)
+            pd, vd, cd, ad_c = predict(pd, vd, cd, ad_c, ed, h1, h2, h3, ad, dt, hdt2)
             gve0, gve1 = self._gps_vel_err
             # (gps() returns None until the next fix is due: skip the call when the model says so)
             gps = sens.gps(state) if not self._gps_due or t + 1e-9 >= sens.gps_due_s else None

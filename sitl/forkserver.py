@@ -1,5 +1,7 @@
 """The warm fork server: built-in SITL and bridge processes forked from a process that has imported them.
 
+cpsdiff's own (no upstream counterpart).
+
 A fresh `python -m sitl` costs an interpreter start and the imports of the flight stacks, JSBSim,
 pymavlink and numpy (about half a second of CPU) before it flies; a campaign pays that twice per
 evaluation. This server pays it once per harness worker: it imports the entry points, then forks one

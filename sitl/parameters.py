@@ -1,5 +1,7 @@
 """The built-in autopilots' parameters as data: names, defaults and the ranges their real counterparts accept.
 
+cpsdiff's own (the checks); the ranges follow each family's metadata, cited in its params.py.
+
 One table per built-in (sitl/arducopter/params.py, sitl/px4/params.py), read by the built-in's own
 process (sitl/process.py, sitl/cli.py: an override it cannot take ends it at start) and by the
 harness before anything starts (harness/flying/launch.py parse_spec, `builtin:px4?MPC_XY_CRUISE=8`).

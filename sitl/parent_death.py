@@ -1,4 +1,7 @@
-"""The kernel's parent-death signal (PR_SET_PDEATHSIG): a process that must never outlive its parent asks for it."""
+"""The kernel's parent-death signal (PR_SET_PDEATHSIG): a process that must never outlive its parent asks for it.
+
+cpsdiff's own (Linux prctl(2)).
+"""
 from __future__ import annotations
 
 import ctypes

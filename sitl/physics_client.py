@@ -4,6 +4,9 @@
 VehicleState`, `state`, `dt`, `battery_current_a` and `close()`, the same surface as
 aircraft.vehicle.Vehicle, so sitl/process.py cannot tell in-process physics from a bridge.
 
+Follows the real binaries' side of each link: libraries/SITL/SIM_JSON.cpp at ArduPilot 90700977
+and src/modules/simulation/simulator_mavlink/SimulatorMavlink.cpp at PX4 02e73e3b.
+
 * ``ardupilot-json``: like ``arducopter --model JSON``: a 40-byte servo packet (magic 18458,
   frame_rate, frame_count, pwm[16] with the motors on SERVO1..4 as PWM 1000..2000) to UDP
   9002 + 10 x instance, then wait for the JSON line that answers it; no answer within 1 s: send the

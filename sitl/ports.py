@@ -1,4 +1,8 @@
-"""Port numbers derived from an instance number, so parallel SITL processes never collide."""
+"""Port numbers derived from an instance number, so parallel SITL processes never collide.
+
+After the real SITLs' schemes (ArduPilot's Tools/autotest/sim_vehicle.py: 5760 + 10 N; PX4's
+simulator port 4560 + N); the numbers themselves are cpsdiff's.
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass

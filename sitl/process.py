@@ -1,5 +1,8 @@
 """The SITL process of a built-in autopilot: physics, sensors, estimator, flight stack and MAVLink in lockstep.
 
+cpsdiff's own (its lockstep is the shape of ArduPilot's and PX4's SITL lockstep, with the clock
+regimes below, which neither has).
+
 Two clock regimes keep runs deterministic and cheap:
 * flying (the stack is active, or the vehicle is airborne): every loop steps physics by dt and
   advances simulation time; nothing waits for the wall clock unless --speedup paces it;

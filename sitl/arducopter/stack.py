@@ -2,9 +2,8 @@
 
 Follows ArduCopter's scheduler at ArduPilot 90700977 (ArduCopter/Copter.cpp: the 400 Hz fast_loop's
 attitude and rate controllers and motor output, the 100 Hz update_flight_mode with the land detector
-and the hover throttle learning), its mode changes (ArduCopter/mode.cpp set_mode) and arming
-(ArduCopter/motors.cpp arm_motors / init_disarm_motors and auto_disarm_check, AP_Arming_Copter's
-mode check). Every default and its source: sitl/README.md.
+and the hover throttle learning) and its mode changes (ArduCopter/mode.cpp set_mode); arming is
+arming.py's. Every default and its source: sitl/README.md.
 
 No RC is modelled: pilot sticks are neutral (centred in the air, throttle down on the ground).
 """
@@ -13,15 +12,15 @@ from __future__ import annotations
 from types import MappingProxyType
 from typing import Mapping, Sequence
 
+from sitl.arducopter.arming import Arming
 from sitl.arducopter.copter import Copter
 from sitl.arducopter.mode_auto import ModeAuto
 from sitl.arducopter.mode_land import ModeLand
 from sitl.arducopter.mode_rtl import ModeRTL
-from sitl.arducopter.modes import ARMABLE, MODES, ModeBrake, run_alt_hold, run_stabilize
+from sitl.arducopter.modes import MODES, ModeBrake, run_alt_hold, run_stabilize
 from sitl.arducopter.motors import GROUND_IDLE, SPOOLING_DOWN, SPOOLING_UP, THROTTLE_UNLIMITED
 from sitl.arducopter.params import DEFAULTS, RENAMED   # names, defaults and ranges: data, read by the harness too
 from sitl.arducopter.takeoff import Takeoff
-from sitl.control.mathutil import constrain
 from sitl.core import Estimate, LandedState, MissionState, NavItem, Renamed, StackEvents
 
 NAV_HZ = 100.0
@@ -51,7 +50,7 @@ class ArduCopterStack:
         self.mode_rtl = ModeRTL(c, self.mode_land)
         self.mode_auto = ModeAuto(c, self.climb, self.mode_land, self.mode_rtl)
         self.mode_brake = ModeBrake(c)
-        self._disarm_timer = 0.0
+        self.arming = Arming(c, self.mode_auto, self.mode_rtl)
 
     @property
     def events(self) -> StackEvents:
@@ -155,33 +154,10 @@ class ArduCopterStack:
         c.text(6, f"Mode {mode}")
 
     def arm(self, force: bool = False) -> tuple[bool, str]:
-        c = self.copter
-        if c.armed:
-            return True, ""
-        if not force:
-            if c.mode == "AUTO" and not (int(self.params["AUTO_OPTIONS"]) & 1):
-                return False, "Arm: Mode not armable"
-            if c.mode not in ARMABLE and c.mode != "AUTO":
-                return False, "Arm: Mode not armable"
-        c.armed = True
-        c.land.landed = True
-        c.motors.arm()
-        self._disarm_timer = 0.0
-        c.reset_controllers()
-        c.hold_here()
-        c.text(6, "Arming motors")
-        if c.mode == "AUTO":
-            self.mode_auto.start_or_resume()
-        return True, ""
+        return self.arming.arm(force)
 
     def disarm(self, force: bool = False) -> tuple[bool, str]:
-        c = self.copter
-        if not c.armed:
-            return True, ""
-        if not force and not c.landed:
-            return False, "Disarm: vehicle is flying"
-        c.disarm("Disarming motors")
-        return True, ""
+        return self.arming.disarm(force)
 
     def set_mission(self, items: Sequence[NavItem]) -> None:
         self.mode_auto.set_mission(items)
@@ -266,7 +242,7 @@ class ArduCopterStack:
                          pos.acc_up, est.vel_ned[2], self._is_taking_off()):
             c.text(6, "Landed")
         if c.landed and c.mode in ("LAND", "RTL"):
-            self._auto_disarm_on_land()
+            self.arming.auto_disarm_on_land()
         eul = est.euler
         if (not motors.hover_learn < 1 and not c.landed and pos.z_active and abs(est.vel_ned[2]) < 0.6
                 and abs(eul[0]) < 0.0873 and abs(eul[1]) < 0.0873):
@@ -307,32 +283,6 @@ class ArduCopterStack:
         elif c.mode == "AUTO" and self.mode_auto.cmd == "land_descend" and idle:
             self.mode_auto.run(est, dt)
         elif c.mode in ("LAND", "RTL") and idle:
-            self._auto_disarm_on_land()
+            self.arming.auto_disarm_on_land()
         c.land.grounded()
-        self._auto_disarm_idle(dt)
-
-    def _auto_disarm_idle(self, dt: float) -> None:
-        """DISARM_DELAY (Copter auto_disarm_check): disarm after that long armed on the ground at idle with nothing to do.
-
-        The timer runs only while the vehicle is landed, at ground idle and not about to take off
-        (no spool-up, no running mission, no takeoff): a harness-driven run never sits there with
-        its clock running, so its flights are unchanged.
-        """
-        c = self.copter
-        delay = constrain(self.params["DISARM_DELAY"], 0.0, 127.0)
-        if delay <= 0 or not c.armed or not c.landed or c.motors.spool != GROUND_IDLE or self.active:
-            self._disarm_timer = 0.0
-            return
-        self._disarm_timer += dt
-        if self._disarm_timer >= delay - 1e-9:
-            self._disarm_timer = 0.0
-            c.disarm("Disarming motors")
-
-    def _auto_disarm_on_land(self) -> None:
-        c = self.copter
-        if c.motors.spool == THROTTLE_UNLIMITED:
-            c.motors.spool = SPOOLING_DOWN
-        elif c.motors.spool == GROUND_IDLE and c.armed and (c.mode == "LAND" or self.mode_rtl.state == "land"):
-            c.disarm("Disarming motors (landed)")
-            if c.mode == "AUTO":
-                self.mode_auto.state = MissionState.COMPLETE
+        self.arming.auto_disarm_idle(dt, self.active)

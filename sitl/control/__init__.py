@@ -1,5 +1,7 @@
 """Shared control building blocks of the built-in flight stacks (pure Python, no numpy per step).
 
+Each module names the upstream file it follows (ArduPilot 90700977, PX4 02e73e3b).
+
 * mathutil: constrain, wrap, square-root controller (ArduPilot's), kinematic limits, quaternions
 * pid: PID with integrator limit, target/error/derivative filters and feed-forward
 * shaping: ArduPilot-style jerk-limited kinematic input shaping (pos/vel/accel)

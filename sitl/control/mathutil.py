@@ -1,5 +1,9 @@
 """Scalar and quaternion helpers for the flight stacks: plain floats and tuples, no numpy.
 
+Follows libraries/AP_Math/control.cpp (sqrt_controller, kinematic_limit) at ArduPilot 90700977 and
+the quaternion conventions of PX4's src/lib/matrix (Quaternion, Dcm: Quatf(src, dst) for two
+vectors) at PX4 02e73e3b.
+
 Everything here runs inside 400 Hz loops in pure Python, so functions take and return floats or
 small tuples and avoid attribute lookups. Quaternions are (w, x, y, z), rotating body FRD into NED.
 """

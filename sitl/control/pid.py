@@ -1,6 +1,6 @@
 """PID building block with an integrator limit and filtered target, error and derivative.
 
-Modelled on the structure of ArduPilot's AC_PID (target filter FLTT, error filter FLTE, derivative
+Follows libraries/AC_PID/AC_PID.cpp at ArduPilot 90700977: the structure of AC_PID (target filter FLTT, error filter FLTE, derivative
 filter FLTD, IMAX, feed-forward, integrator frozen while the output is limited), written for speed:
 filter coefficients are cached per dt and the state is plain floats.
 """

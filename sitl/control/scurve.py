@@ -1,5 +1,8 @@
 """Jerk-limited straight-line legs with corner blending, after ArduPilot's SCurve (re-derived).
 
+Follows libraries/AP_Math/SCurve.cpp (calculate_track, the segments) and AC_WPNav.cpp's
+advance_wp_target_along_track at ArduPilot 90700977.
+
 A leg runs from an origin to a destination with a 7-segment constant-jerk speed profile (jerk up,
 constant acceleration, jerk down, cruise, and the mirror image to a stop). ArduPilot shapes jerk
 with raised cosines limited by snap; here jerk is piecewise constant (documented simplification).

@@ -1,5 +1,8 @@
 """Jerk-limited kinematic input shaping, after ArduPilot's AP_Math/control.cpp (re-derived).
 
+Follows libraries/AP_Math/control.cpp (shape_accel, shape_vel_accel, shape_pos_vel_accel and their
+_xy forms) at ArduPilot 90700977.
+
 A desired (pos, vel, accel) state is moved toward an input each step so that acceleration changes
 no faster than jerk_max, acceleration stays within limits and the approach to a position target
 follows a square-root profile. Used by the ArduCopter stack for takeoff, landing, hold and brake.

@@ -1,5 +1,8 @@
 """Jerk-limited velocity smoothing, after PX4's VelocitySmoothing (re-derived).
 
+Follows src/lib/motion_planning/VelocitySmoothing.cpp (updateDurations, updateTraj,
+timeSynchronization) at PX4 02e73e3b.
+
 Each axis integrates a (jerk, acceleration, velocity, position) state toward a velocity setpoint
 with a time-optimal profile of at most three phases: constant jerk, constant acceleration, opposite
 jerk. The profile is re-planned every call from the current state, and `time_synchronize` stretches
@@ -10,6 +13,12 @@ from __future__ import annotations
 import math
 
 _sqrt = math.sqrt
+
+
+def _phase(x: float, v: float, a: float, jerk: float, s: float) -> tuple[float, float, float]:
+    """(x, v, a) after s seconds at constant jerk."""
+    return (x + (v * s + 0.5 * a * s * s + jerk * s * s * s / 6.0), v + (a * s + 0.5 * jerk * s * s),
+            a + jerk * s)
 
 
 class VelocitySmoothing:
@@ -127,31 +136,15 @@ class VelocitySmoothing:
         a, v, x = self.a, self.v, self.x
         T1, T2, T3 = self.T1, self.T2, self.T3
         j = 0.0
-        # the three phases (jerk jm, 0, -jm), written out
-        s = T1 if T1 < t else t
-        if s > 0.0:
-            x += v * s + 0.5 * a * s * s + jm * s * s * s / 6.0
-            v += a * s + 0.5 * jm * s * s
-            a += jm * s
-            j = jm
-            t -= s
-        if t > 0.0:
-            s = T2 if T2 < t else t
+        # the three phases (jerk jm, 0, -jm), each for as long as it lasts within t
+        for jerk, T in ((jm, T1), (0.0, T2), (-jm, T3)):
+            if not t > 0.0:
+                break
+            s = T if T < t else t
             if s > 0.0:
-                x += v * s + 0.5 * a * s * s + 0.0 * s * s * s / 6.0
-                v += a * s + 0.5 * 0.0 * s * s
-                a += 0.0 * s
-                j = 0.0
+                x, v, a = _phase(x, v, a, jerk, s)
+                j = jerk
                 t -= s
-            if t > 0.0:
-                jj = -jm
-                s = T3 if T3 < t else t
-                if s > 0.0:
-                    x += v * s + 0.5 * a * s * s + jj * s * s * s / 6.0
-                    v += a * s + 0.5 * jj * s * s
-                    a += jj * s
-                    j = jj
-                    t -= s
         if t > 0.0:
             # profile done: hold the reached velocity (acceleration is zero at the end)
             if T1 + T2 + T3 > 0.0:
@@ -163,14 +156,12 @@ class VelocitySmoothing:
         self.j, self.a, self.v, self.x = j, a, v, x
         # the phases were consumed: shorten them for consistency until the next re-plan
         used = dt * time_stretch
-        u = T1 if T1 < used else used
-        self.T1 = T1 - u
-        used -= u
-        u = T2 if T2 < used else used
-        self.T2 = T2 - u
-        used -= u
-        u = T3 if T3 < used else used
-        self.T3 = T3 - u
+        rest = []
+        for T in (T1, T2, T3):
+            u = T if T < used else used
+            rest.append(T - u)
+            used -= u
+        self.T1, self.T2, self.T3 = rest
 
 
 def time_synchronize(axes) -> None:
