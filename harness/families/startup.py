@@ -25,7 +25,6 @@ from harness.model import Status
 
 SCAN_EVERY_S = 0.25          # wall time between two reads of the logs
 HEAR_S = 10.0                # a gated bridge that has not heard its autopilot by then never will
-TAIL_BYTES = 20000           # what of a log is read when the watch starts late (a process that already exited)
 
 
 @dataclass(frozen=True)
