@@ -95,6 +95,15 @@ def _add_report(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=report.cli_main)
 
 
+def _add_export(sub: argparse._SubParsersAction) -> None:
+    from harness.analysis import export
+
+    p = sub.add_parser("export", help="the stores' tidy tables (evaluations, sides, items, confirmations, ...) as "
+                                      "CSV, Parquet or JSON lines, one file per table")
+    export.add_arguments(p)
+    p.set_defaults(func=export.cli_main)
+
+
 def _add_confirm(sub: argparse._SubParsersAction) -> None:
     from harness.campaigns import confirm
 
@@ -150,7 +159,7 @@ def _add_suite(sub: argparse._SubParsersAction) -> None:
 
 # Each entry adds one subcommand; later modules register theirs here.
 SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_bench, _add_sitl, _add_physics, _add_fly, _add_search,
-                                                                   _add_report, _add_confirm, _add_minimize,
+                                                                   _add_report, _add_export, _add_confirm, _add_minimize,
                                                                    _add_fidelity, _add_promote, _add_check, _add_suite]
 
 

@@ -128,7 +128,7 @@ def test_summary_averages_best_so_far_at_30_and_100(tmp_path):
     camps, minimized = report.load([db])
     assert minimized == []
     points, rows = report.summary(report.group(camps))
-    assert points == [30, 100]
+    assert points == [10, 30, 100]
     (r,) = rows
     assert r.label == "ar" and r.campaigns == 2 and r.evaluations == 200
     assert math.isclose(r.at[30][0], 20.0) and r.at[30][1] == 2

@@ -15,7 +15,7 @@ from harness.model import Command, Home
 PAPER_AT_100 = {"ar": 46.84, "hcrr": 35.01, "random": 34.37}    # the paper's average best Diff (%) at 100
 
 
-DEFAULT_AT = (30, 100)
+DEFAULT_AT = (10, 30, 100, 1000)      # the budgets of the summary and the comparison (those reached)
 
 
 DPI = 160
@@ -43,14 +43,14 @@ FIGURES = ("fig12_best_so_far.png", "fig14_diff_boxplot.png", "fig13_trajectorie
 
 @dataclass
 class CampaignData:
-    """One stored campaign with everything the report uses."""
+    """One stored campaign: its rows of the evaluations table (harness/api.py) and the store's objects behind them."""
 
     db: Path
     campaign: Any                    # harness.campaigns.store.Campaign
     scenario: Any                    # harness.config.Scenario | None (None if its text no longer parses)
     evals: list                      # [harness.campaigns.store.StoredEvaluation], index order
-    side_counts: dict[str, dict[str, int]]
     findings: list                   # [harness.campaigns.confirm.Finding]
+    rows: Any = None                 # its rows of Results.evaluations() (pandas), index order
     label: str = ""
 
     @property
@@ -68,36 +68,32 @@ class CampaignData:
 
     def diffs(self) -> np.ndarray:
         """Every finite Diff (fraction), index order."""
-        return np.array([se.diff for se in self.evals if se.diff is not None and math.isfinite(se.diff)], dtype=float)
+        d = self.rows["diff"].to_numpy(dtype=float) if len(self.rows) else np.zeros(0)
+        return d[np.isfinite(d)]
 
     def best_so_far(self) -> np.ndarray:
         """Best finite Diff among evaluations 0..i, for each i (NaN before the first one with a Diff)."""
-        out = np.full(len(self.evals), np.nan)
-        best = -math.inf
-        for i, se in enumerate(self.evals):
-            if se.diff is not None and math.isfinite(se.diff) and se.diff > best:
-                best = se.diff
-            if best > -math.inf:
-                out[i] = best
-        return out
+        return self.rows["best_so_far"].to_numpy(dtype=float) if len(self.rows) else np.zeros(0)
 
     @property
     def best(self):
         """The evaluation with the largest finite Diff (the first of ties), or None."""
-        top = None
-        for se in self.evals:
-            if se.diff is not None and math.isfinite(se.diff) and (top is None or se.diff > top.diff):
-                top = se
-        return top
+        d = self.rows["diff"].to_numpy(dtype=float) if len(self.rows) else np.zeros(0)
+        ok = np.isfinite(d)
+        if not ok.any():
+            return None
+        i = int(np.flatnonzero(ok & (d == d[ok].max()))[0])
+        return self.evals[i]
 
     def pair_counts(self) -> dict[str, int]:
-        from harness.model import pair_status
+        """Paired statuses counted (ok, or the first failing side's status)."""
+        return {str(k): int(v) for k, v in self.rows["pair_status"].value_counts(sort=False).items()}
 
-        out: dict[str, int] = {}
-        for se in self.evals:
-            k = pair_status(se.evaluation)
-            out[k] = out.get(k, 0) + 1
-        return out
+    @property
+    def side_counts(self) -> dict[str, dict[str, int]]:
+        """Run statuses counted per side: {"a": {"ok": 9, "crashed": 1}, "b": {...}}."""
+        return {s: {str(k): int(v) for k, v in sorted(self.rows[f"status_{s}"].value_counts().items())}
+                for s in ("a", "b")}
 
     @property
     def home(self) -> Home:
@@ -118,23 +114,23 @@ class CampaignData:
 
 
 def load(dbs: Sequence[str | Path]) -> tuple[list[CampaignData], list[CampaignData]]:
-    """(search campaigns, minimize campaigns) of the stores; InputError naming a store that cannot be read."""
+    """(search campaigns, minimize campaigns) of the stores, read through harness/api.py (its evaluations
+    table) with the store's objects behind each row; InputError naming a store that cannot be read."""
+    from harness.analysis.results import open_results
+    from harness.analysis.frames import db_label
     from harness.config import load_scenario_text
-    from harness.campaigns.confirm import MINIMIZE_ALGORITHM, check_store_path, findings
+    from harness.campaigns.confirm import MINIMIZE_ALGORITHM, findings
     from harness.campaigns.store import Store
 
     if not dbs:
         raise InputError("report: give at least one results store (DB)")
-    seen: set[Path] = set()
+    res = open_results(*dbs)
+    table = res.evaluations()
+    by_campaign = {key: g.sort_values("idx") for key, g in table.groupby(["db", "campaign_id"], sort=False)}
     search: list[CampaignData] = []
     minimized: list[CampaignData] = []
-    for db in dbs:
-        db = Path(db)
-        check_store_path(db)
-        key = db.resolve()
-        if key in seen:
-            continue
-        seen.add(key)
+    for db in res.paths:
+        label = db_label(db)
         with Store(db) as store:
             camps = store.campaigns()
             if not camps and not store.studies() and not store.checks():   # studies or checks only: reported too
@@ -144,11 +140,11 @@ def load(dbs: Sequence[str | Path]) -> tuple[list[CampaignData], list[CampaignDa
                     sc = load_scenario_text(c.scenario_yaml, f"{db}: campaign {c.name}") if c.scenario_yaml else None
                 except InputError:
                     sc = None
-                data = CampaignData(db, c, sc, store.evaluations(c.id), store.status_counts(c.id),
-                                    findings(store, c.id))
+                rows = by_campaign.get((label, c.id), table.iloc[0:0])
+                data = CampaignData(db, c, sc, store.evaluations(c.id), findings(store, c.id), rows)
                 (minimized if c.algorithm == MINIMIZE_ALGORITHM else search).append(data)
-    if not search and not any(has_studies(db) or has_checks(db) for db in dbs):
-        raise InputError.at(dbs[0], "campaigns", "no search campaign stored")
+    if not search and not any(has_studies(db) or has_checks(db) for db in res.paths):
+        raise InputError.at(res.paths[0], "campaigns", "no search campaign stored")
     scenarios = {c.scenario_name for c in search}
     for c in search:
         c.label = c.algorithm if len(scenarios) <= 1 else f"{c.algorithm} ({c.scenario_name or '?'})"
