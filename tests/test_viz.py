@@ -228,11 +228,6 @@ def test_serve_prints_a_working_url(monkeypatch, capsys):
 
 
 # ---------------------------------------------------------------------------- a real paired flight
-def _stacks_present() -> bool:
-    return (REPO / "sitl" / "arducopter.py").exists() and (REPO / "sitl" / "px4.py").exists()
-
-
-@pytest.mark.skipif(not _stacks_present(), reason="the built-in flight stacks are not there yet")
 def test_fly_viz_save_reads_back(tmp_path):
     read_recording = _readback()
     from harness.station.telemetry import load_trace
@@ -267,7 +262,6 @@ def test_fly_viz_save_reads_back(tmp_path):
     assert len(rec.times("/plots/diff")) > 10
 
 
-@pytest.mark.skipif(not _stacks_present(), reason="the built-in flight stacks are not there yet")
 def test_search_viz_save_reads_back(tmp_path):
     read_recording = _readback()
     rrd = tmp_path / "search.rrd"

@@ -38,7 +38,7 @@ def _scenario():
 def _fly_builtin(name: str, sc, pool, pure_python: bool) -> tuple[float, float, float]:
     """(simulated s, wall s, SITL CPU s) of one built-in flying Fig. 3 horizontal, mission start to disarm."""
     from aircraft import native
-    from harness.benchmarks.links import process_cpu_s as cpu_s
+    from harness.benchmarks.measure import process_cpu_s as cpu_s
     from harness.station.gcs import GroundStation
     from harness.flying.launch import launch, parse_spec
     from harness.station.link import Link
@@ -207,7 +207,7 @@ def campaign() -> Iterator:
     """Evaluations per minute of a short AR campaign on the paper scenario (one worker, then the default):
     through the warm pool, with fresh processes, and (2 workers) with the C modules off."""
     from aircraft import native
-    from harness.benchmarks.links import require_flown
+    from harness.benchmarks.measure import require_flown
     from harness.benchmarks.registry import Figure
     from harness.campaigns.campaign import run_campaign
     from harness.config import load_scenario

@@ -39,7 +39,6 @@ Nothing is yielded where neither binary is found.
 """
 from __future__ import annotations
 
-import glob
 import os
 import select
 import socket
@@ -49,6 +48,8 @@ import threading
 import time
 from dataclasses import dataclass
 from typing import Callable, Iterator
+
+from harness.benchmarks.measure import process_cpu_s, require_flown, thread_cpu_s
 
 CEILING_S = 5.0          # wall seconds measured per idle run (after its warm-up)
 ROUNDS = 2               # idle runs of each kind, alternating; the best of each is reported
@@ -64,23 +65,6 @@ class Idle:
     rtf: float                 # simulated s per wall s
     autopilot_cpu_s: float     # the autopilot's CPU (all threads) per simulated s
     responder_cpu_us: float    # the responder's (bridge or trivial) thread CPU per physics step
-
-
-def process_cpu_s(pid: int) -> float:
-    """CPU seconds used so far by every thread of a process (/proc/PID/task/*/schedstat, ns)."""
-    total = 0
-    for path in glob.glob(f"/proc/{pid}/task/*/schedstat"):
-        try:
-            with open(path) as f:
-                total += int(f.read().split()[0])
-        except (OSError, ValueError, IndexError):
-            pass
-    return total / 1e9
-
-
-def thread_cpu_s(thread: threading.Thread) -> float:
-    """CPU seconds used so far by a thread of this process."""
-    return time.clock_gettime(time.pthread_getcpuclockid(thread.ident))
 
 
 def _measure(proc, thread: threading.Thread, steps: Callable[[], int], dt: float, warmup_s: float) -> Idle:
@@ -351,14 +335,6 @@ def _campaign_rate(scenario_file: str, specs: tuple[str, str] | None, workers: i
         raise RuntimeError(f"{scenario_file}: {summary.new} of {CAMPAIGN_EVALS} evaluations flown")
     require_flown(summary, scenario_file)
     return 60.0 * summary.new / summary.wall_s
-
-
-def require_flown(summary, what: str) -> None:
-    """Raise if any evaluation of a campaign summary died or errored: a rate of runs that never flew
-    would measure nothing."""
-    broken = {k: n for k, n in summary.status_counts.get("pair", {}).items() if k in ("died", "error")}
-    if broken:
-        raise RuntimeError(f"{what}: evaluations that did not fly: {broken}")
 
 
 def real_autopilots() -> Iterator["Figure"]:

@@ -36,13 +36,15 @@ SHARED_AUTOPILOTS = Path(__file__).resolve().parents[3] / "shared" / "autopilots
 
 @dataclass(frozen=True)
 class ControllerSpec:
-    """A parsed controller SPEC."""
+    """A parsed controller SPEC, with its family and physics link as parse_spec resolved them (the registry's)."""
 
     kind: str
     target: str
     params: tuple[tuple[str, float], ...] = ()
     text: str = ""
     options: tuple[tuple[str, str], ...] = ()
+    family: str = ""        # the name of its family ('arducopter', 'px4', or a registered one)
+    physics: str = "inprocess"   # the physics link it flies through ('inprocess' for a plain built-in)
 
     @property
     def label(self) -> str:
@@ -54,22 +56,6 @@ class ControllerSpec:
                 return v
         return default
 
-    @property
-    def physics(self) -> str:
-        """The physics link this controller flies through ('inprocess' for a plain built-in)."""
-        if self.kind == "builtin":
-            return self.option("physics", "inprocess") or "inprocess"
-        from harness.families.registry import by_kind
-        return by_kind(self.kind).link or "inprocess"
-
-    @property
-    def family(self) -> str:
-        """The name of its family ('arducopter', 'px4', or a registered one)."""
-        from harness.families.registry import by_builtin, by_kind
-        if self.kind == "builtin":
-            fam = by_builtin(self.target)
-            return fam.name if fam is not None else self.target
-        return by_kind(self.kind).name
 
 
 @dataclass

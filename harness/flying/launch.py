@@ -178,7 +178,12 @@ def parse_spec(text: str, where: str = "controller") -> ControllerSpec:
             if why := input_file_problem(path):      # a regular file of a sane size: not a FIFO, not /dev/zero
                 raise InputError(f"{where}: params={opts['params']}: {why}")
             options = [(k, path if k == "params" else v) for k, v in options]
-    return ControllerSpec(kind, target, tuple(params), text, tuple(options))
+    if fam is None:
+        builtin = by_builtin(target)
+        family, physics = (builtin.name if builtin is not None else target), opts.get("physics") or "inprocess"
+    else:
+        family, physics = fam.name, fam.link or "inprocess"
+    return ControllerSpec(kind, target, tuple(params), text, tuple(options), family, physics)
 
 
 def instance_limit(specs, default: int) -> int:

@@ -42,8 +42,6 @@ from typing import Sequence
 from harness.errors import InputError
 
 MODES = ("live", "serve", "save")
-GRPC_PORT = 9876
-WEB_PORT = 9090
 
 
 def parse_viz(spec: Sequence[str]) -> tuple[str, str | None, float | None]:

@@ -17,10 +17,13 @@ import numpy as np
 import rerun as rr
 
 from harness.model import Evaluation, Input, Status
-from harness.viz import GRPC_PORT, WEB_PORT, scene
+from harness.viz import scene
 from harness.viz.sink import (COLORS, FLUSH_WALL_S, FLUSH_WALL_SAVE_S, ITERATION, SIDES, TIMELINE, DiffTracker, VehicleSink, flight_blueprint,
                               log_mission, log_static_scene, search_blueprint)
 from harness.errors import InputError
+
+GRPC_PORT = 9876         # the viewer's ports (CPSDIFF_VIZ_GRPC_PORT / CPSDIFF_VIZ_WEB_PORT override them)
+WEB_PORT = 9090
 
 FLUSH_TIMEOUT_S = 10.0
 
