@@ -23,7 +23,7 @@ ROOT = Path(REPO)
 PACKAGES = ("harness", "sitl", "aircraft")        # top down
 # each package's folders and top-level modules, top down; a tuple is one rank, the last rank the bottom
 ORDER = {
-    "harness": [("cli",), ("benchmarks",), ("analysis",), ("campaigns",), ("flying",), ("viz",), ("station",),
+    "harness": [("cli",), ("api",), ("benchmarks",), ("analysis",), ("campaigns",), ("flying",), ("viz",), ("station",),
                 ("families",), ("model", "codec", "errors", "paths", "outcome", "__init__")],
     "sitl": [("__main__",), ("cli",), ("forkserver",), ("process",), ("physics_client",), ("mavlink",),
              ("arducopter", "px4"), ("estimator",), ("parameters",), ("control",),
