@@ -74,8 +74,9 @@ fidelity: $(STAMP)
 #                                         one database per algorithm in results/compare/, one report
 # Re-running a target continues its campaigns (--resume); delete results/ to start afresh.
 # REAL=1 runs them on real ArduCopter against real PX4 (scenarios/paper-real.yaml, results/real/).
-# Defaults finish in minutes here: ITER=30 for one campaign; compare ITER=10 SEEDS=2 unless given
-# (the paper's study is `make compare ITER=100 SEEDS=5`). WORKERS= paired runs in parallel.
+# ITER=30 for one campaign (minutes here); make compare is a study of publishable size unless given:
+# ITER=100 SEEDS=10, every algorithm (about 6 hours on this 2-core machine, docs/search.md; CI runs
+# it as ITER=2 SEEDS=1). WORKERS= paired runs in parallel.
 # REAL=1: the same campaigns on the real autopilots, ArduCopter (AC) against PX4 (PX4): the
 # shared builds next to this repository unless given (make ar REAL=1 AC=PATH PX4=PATH).
 REAL       ?=
@@ -89,7 +90,7 @@ endif
 SCENARIO   ?= scenarios/paper.yaml
 ITER       ?= 30
 SEED       ?= 1
-SEEDS      ?= 2
+SEEDS      ?= 10
 WORKERS    ?=
 RESULTS    ?= results
 ALGORITHMS ?= random hcrr ar tpe cmaes
@@ -98,7 +99,7 @@ SEARCH_ARGS ?=
 # often (default: the scenario's search.confirm, 3 x 3)
 CONFIRM_TOP     ?=
 CONFIRM_REPEATS ?=
-COMPARE_ITER = $(if $(filter command line environment,$(origin ITER)),$(ITER),10)
+COMPARE_ITER = $(if $(filter command line environment,$(origin ITER)),$(ITER),100)
 SEARCH = $(CPSDIFF) search --scenario $(SCENARIO) $(REAL_ARGS) $(if $(WORKERS),--workers $(WORKERS)) --resume \
 	$(if $(CONFIRM_TOP),--confirm-top $(CONFIRM_TOP)) $(if $(CONFIRM_REPEATS),--confirm-repeats $(CONFIRM_REPEATS)) $(SEARCH_ARGS)
 # $(call REPORT,DBS,OUT): the report, once `cpsdiff report` exists (skipped with a note until then).
@@ -114,8 +115,9 @@ random hcrr ar tpe cmaes: $(STAMP)
 
 compare: $(STAMP)
 	@mkdir -p $(RESULTS)/compare
-	@set -e; for alg in $(ALGORITHMS); do for seed in $$(seq 1 $(SEEDS)); do \
+	@set -e; start=$$(date +%s); for alg in $(ALGORITHMS); do for seed in $$(seq 1 $(SEEDS)); do \
 	  echo "== $$alg seed $$seed: $(COMPARE_ITER) evaluations"; \
 	  $(SEARCH) --algorithm $$alg --iterations $(COMPARE_ITER) --seed $$seed --db $(RESULTS)/compare/$$alg.db; \
-	done; done
+	done; done; t=$$(( $$(date +%s) - start )); \
+	echo "compare: $(words $(ALGORITHMS)) algorithms x $(SEEDS) seeds x $(COMPARE_ITER) evaluations in $$((t / 60)) min $$((t % 60)) s"
 	@$(call REPORT,$(foreach a,$(ALGORITHMS),$(RESULTS)/compare/$(a).db),$(RESULTS)/compare/report)

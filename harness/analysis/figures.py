@@ -35,44 +35,41 @@ def save_figure(fig, path: Path, dpi: int) -> Path:
 
 
 def fig_best_so_far(groups: dict[str, list[CampaignData]], cols: dict[str, str], path: Path, dpi: int) -> Path:
-    """Fig. 12: mean best-so-far Diff (%) vs iteration per algorithm, band = range over its campaigns."""
+    """Fig. 12: mean best-so-far Diff (%) vs iteration per algorithm, band = its 95 % t interval over the campaigns."""
+    from harness.analysis.comparison import band
+
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7.0, 4.2))
     longest = max([1] + [len(c.evals) for cs in groups.values() for c in cs])
     for label, cs in groups.items():
-        curves = [c.best_so_far() * 100.0 for c in cs]
-        n = max(len(cv) for cv in curves)
-        if n == 0:
+        mean, lo, hi, count = band([c.best_so_far() for c in cs])
+        if len(mean) == 0:
             continue
-        m = np.full((len(curves), n), np.nan)
-        for i, cv in enumerate(curves):
-            m[i, :len(cv)] = cv
-        x = np.arange(1, n + 1)
-        with np.errstate(all="ignore"):
-            import warnings
-
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                mean = np.nanmean(m, axis=0)
-                lo, hi = np.nanmin(m, axis=0), np.nanmax(m, axis=0)
+        x = np.arange(1, len(mean) + 1)
         seeds = len(cs)
-        ax.plot(x, mean, color=cols[label], lw=2.0, label=f"{label} ({seeds} {'seed' if seeds == 1 else 'seeds'})",
+        ax.plot(x, 100.0 * mean, color=cols[label], lw=2.0,
+                label=f"{label} ({seeds} {'seed' if seeds == 1 else 'seeds'})",
                 marker="o" if longest <= 40 else None, ms=3.5)
-        if seeds > 1:
-            ax.fill_between(x, lo, hi, color=cols[label], alpha=0.15, lw=0)
+        ok = np.isfinite(lo)
+        if ok.any():
+            ax.fill_between(x, 100.0 * np.where(ok, lo, np.nan), 100.0 * np.where(ok, hi, np.nan), color=cols[label],
+                            alpha=0.15, lw=0)
     for alg, v in PAPER_AT_100.items():
         label = next((lb for lb in groups if lb.split(" ", 1)[0] == alg), None)
         if label is not None and longest >= 100:
             ax.plot([100], [v], marker="*", ms=11, color=cols[label], mec="black", mew=0.6, ls="none", clip_on=False,
                     zorder=5)
-    from matplotlib.ticker import MaxNLocator
+    if longest > 150:
+        ax.set_xscale("log")
+    else:
+        from matplotlib.ticker import MaxNLocator
 
-    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.set_xlabel("iteration (paired runs evaluated)")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_xlabel("iteration (paired runs evaluated)" + (", log scale" if longest > 150 else ""))
     ax.set_ylabel("best Diff so far (%)")
     ax.set_xlim(1, max(longest, 2))
     ax.set_ylim(bottom=0)
-    ax.set_title("Best-so-far Diff per algorithm (mean over seeds; band: min to max)")
+    ax.set_title("Best-so-far Diff per algorithm (mean over seeds; band: 95 % t interval)")
     handles, labels = ax.get_legend_handles_labels()
     if longest >= 100 and any(lb.split(" ", 1)[0] in PAPER_AT_100 for lb in groups):
         from matplotlib.lines import Line2D

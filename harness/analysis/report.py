@@ -5,7 +5,7 @@ Reads every search campaign of the stores (harness/campaigns/store.py; campaigns
 the stores hold several scenarios); the seeds of one algorithm are its trials. Writes into DIR:
 
 * `fig12_best_so_far.png`: best-so-far Diff vs iteration per algorithm, the mean over its
-  campaigns (seeds) with the range over them as a band (the paper's Fig. 12);
+  campaigns (seeds) with its 95 % t interval as a band (the paper's Fig. 12);
 * `fig14_diff_boxplot.png`: the distribution of every evaluation's Diff per algorithm (Fig. 14);
 * `fig13_trajectories.png`: each algorithm's best input flown by both autopilots, north/east
   metres from home, with the mission's waypoints and the fence (Fig. 13);
@@ -13,7 +13,8 @@ the stores hold several scenarios); the seeds of one algorithm are its trials. W
   the finding (the best confirmed input; Figs. 4-5);
 * `status_counts.png`: how the paired runs ended, per algorithm;
 * `report.md` and `report.html` (the same content, images embedded): summary table (average best
-  Diff at 30 and 100 iterations, or at what the campaigns reached), campaigns, statuses,
+  Diff at 10, 30, 100 and 1,000 iterations, or at what the campaigns reached), the comparison of the
+  algorithms over seeds (harness/analysis/comparison.py: A12, Mann-Whitney U, Holm), campaigns, statuses,
   confirmation (mean and spread of each re-flown finding), the best inputs with their per-item
   consumption on both sides, minimised missions;
 * `best.waypoints`, `best.plan`: the finding's mission (QGC WPL 110 / QGroundControl plan), and
@@ -27,7 +28,7 @@ import argparse
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 
 from harness.errors import InputError
@@ -51,11 +52,18 @@ class ReportResult:
     points: list[int] = field(default_factory=list)
     rows: list[SummaryRow] = field(default_factory=list)
     finding: TheFinding | None = None
+    comparison: Any = None                   # harness.analysis.comparison.Comparison
 
 
 def write_report(dbs: Sequence[str | Path], out: str | Path, *, at: Sequence[int] = DEFAULT_AT, dpi: int = DPI,
-                 write_html: bool = True) -> ReportResult:
-    """Write the figures, report.md (+ report.html) and the best mission files into `out`."""
+                 write_html: bool = True, target: float | None = None) -> ReportResult:
+    """Write the figures, report.md (+ report.html) and the best mission files into `out`.
+
+    `at`: the budgets of the summary and the comparison; `target`: the Diff (fraction) whose evaluations to
+    reach are counted (default: random's mean best at the largest budget its campaigns reached)."""
+    from harness.analysis.comparison import compare
+    from harness.analysis.comparison_report import comparison_section, comparison_text
+
     from harness.station.missionfile import save_plan, save_waypoints
 
     if dpi < 50:
@@ -72,6 +80,7 @@ def write_report(dbs: Sequence[str | Path], out: str | Path, *, at: Sequence[int
     points, rows = summary(groups, at)
     header, body = summary_table(points, rows)
     finding = the_finding(campaigns)
+    comp = compare({label: [c.best_so_far() for c in cs] for label, cs in groups.items()}, at, target=target)
 
     figs = [fig_best_so_far(groups, cols, out / FIGURES[0], dpi), fig_boxplot(groups, cols, out / FIGURES[1], dpi),
             fig_trajectories(groups, cols, out / FIGURES[2], dpi)]
@@ -102,8 +111,8 @@ def write_report(dbs: Sequence[str | Path], out: str | Path, *, at: Sequence[int
     multi_db = len({c.db for c in campaigns}) > 1
     doc.h(1, "cpsdiff report")
     dbs_text = ", ".join(f"`{d}`" for d in dict.fromkeys(str(c.db) for c in campaigns + minimized))
-    a_names = sorted({se.evaluation.a.controller for c in campaigns for se in c.evals if se.evaluation.a.controller})
-    b_names = sorted({se.evaluation.b.controller for c in campaigns for se in c.evals if se.evaluation.b.controller})
+    a_names = sorted({str(x) for c in campaigns for x in c.rows["controller_a"] if x})
+    b_names = sorted({str(x) for c in campaigns for x in c.rows["controller_b"] if x})
     doc.p(f"Generated {datetime.now(timezone.utc).isoformat(timespec='seconds')} from {dbs_text}: "
           f"{len(campaigns)} search campaigns, {sum(len(c.evals) for c in campaigns)} evaluations (paired runs). "
           f"Autopilot A: `{', '.join(a_names) or '?'}`; autopilot B: `{', '.join(b_names) or '?'}`; scenario "
@@ -116,11 +125,13 @@ def write_report(dbs: Sequence[str | Path], out: str | Path, *, at: Sequence[int
           " \"best, re-flown\": the algorithm's best finding flown again (mean ± sd over the re-flights).")
     doc.table(header, body, right=range(1, len(header) - 1))
     if not points:
-        doc.p("No campaign reached 30 evaluations: the columns at 30 and 100 are left out; \"final\" is the "
-              "best Diff at the end of each campaign.")
+        doc.p(f"No campaign reached {min(at)} evaluations: the columns of the budgets are left out; \"final\" is "
+              "the best Diff at the end of each campaign.")
+
+    comparison_section(doc, comp)
 
     doc.h(2, "Best-so-far Diff vs iteration (Fig. 12)")
-    doc.img(FIGURES[0], "Best-so-far Diff vs iteration: mean over seeds, band min..max")
+    doc.img(FIGURES[0], "Best-so-far Diff vs iteration: mean over seeds, band: its 95 % t interval")
     doc.h(2, "Diff distribution per algorithm (Fig. 14)")
     doc.img(FIGURES[1], "Diff of every evaluation (both runs ok) per algorithm")
 
@@ -261,8 +272,11 @@ def write_report(dbs: Sequence[str | Path], out: str | Path, *, at: Sequence[int
     if write_html:
         html_path = out / "report.html"
         html_path.write_text(doc.html(out, "cpsdiff report"), encoding="utf-8")
-    text = text_table(header, body) + (f"\n{check_lines(checks)}" if checks else "")
-    return ReportResult(out, figs, md, html_path, missions, text, points, rows, finding)
+    text = text_table(header, body)
+    if len(groups) > 1 or any(len(cs) > 1 for cs in groups.values()):
+        text += "\ncomparison over seeds:\n" + comparison_text(comp)
+    text += f"\n{check_lines(checks)}" if checks else ""
+    return ReportResult(out, figs, md, html_path, missions, text, points, rows, finding, comp)
 
 
 def _write_without_campaigns(dbs: Sequence[str | Path], out: Path, dpi: int, write_html: bool) -> ReportResult:
@@ -306,18 +320,32 @@ def _at_list(text: str) -> list[int]:
     return vals
 
 
+def _target_pct(text: str) -> float:
+    try:
+        v = float(text.strip().rstrip("%"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a Diff in percent like 45, got {text!r}") from None
+    if not v > 0 or v != v or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive Diff in percent, got {text!r}")
+    return v / 100.0
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("db", nargs="+", type=absolute, help="results stores (SQLite) written by cpsdiff search")
     p.add_argument("--out", required=True, type=absolute, help="folder for the figures, report.md / report.html and mission files")
     p.add_argument("--at", type=_at_list, default=list(DEFAULT_AT), metavar="N,N",
-                   help="iterations of the summary table (default 30,100; those the campaigns reached)")
+                   help="budgets (evaluations) of the summary and the comparison (default "
+                        f"{','.join(map(str, DEFAULT_AT))}; those the campaigns reached)")
+    p.add_argument("--target", type=_target_pct, metavar="PCT",
+                   help="the Diff (%%) whose evaluations to reach the comparison counts (default: random's mean "
+                        "best at the largest budget its campaigns reached)")
     p.add_argument("--dpi", type=int, default=DPI, help=f"figure resolution (default {DPI})")
     p.add_argument("--no-html", action="store_true", help="write report.md only")
 
 
 def cli_main(args: argparse.Namespace) -> int:
     """`cpsdiff report`."""
-    r = write_report(args.db, args.out, at=args.at, dpi=args.dpi, write_html=not args.no_html)
+    r = write_report(args.db, args.out, at=args.at, dpi=args.dpi, write_html=not args.no_html, target=args.target)
     if r.rows:                                  # (a store of fidelity studies only has no campaign table)
         print("average best Diff per algorithm:")
     print(r.summary_text)

@@ -9,7 +9,10 @@ figures can be checked by hand in the tests:
   signed mean and median (the sign says which way a model is off);
 * `ranks(xs)`: 1-based ranks with ties given their average rank;
 * `spearman(xs, ys)`: Pearson's correlation of those ranks (the tie-corrected Spearman rho);
-  None when it is undefined (fewer than 2 pairs, or one side constant).
+  None when it is undefined (fewer than 2 pairs, or one side constant);
+* `iqr(xs)`: the quartiles (25th and 75th percentiles, as `percentile`);
+* `mean_ci(xs, level)`: Student's t interval of the mean, mean +- t(1 - (1 - level) / 2, n - 1) s / sqrt(n)
+  (the 95 % band of a best-so-far curve over seeds); None for fewer than 2 values.
 """
 from __future__ import annotations
 
@@ -35,6 +38,26 @@ def percentile(xs: Sequence[float], q: float) -> float | None:
 def median(xs: Sequence[float]) -> float | None:
     """The median (the 50th percentile); None for no values."""
     return percentile(xs, 50.0)
+
+
+def iqr(xs: Sequence[float]) -> tuple[float, float] | None:
+    """The first and third quartiles (25th, 75th percentiles); None for no values."""
+    if not len(xs):
+        return None
+    return percentile(xs, 25.0), percentile(xs, 75.0)
+
+
+def mean_ci(xs: Sequence[float], level: float = 0.95) -> tuple[float, float] | None:
+    """Student's t `level` interval of the mean of xs; None for fewer than 2 values (the interval is the mean
+    itself when they are all equal)."""
+    from harness.campaigns.stats.distributions import t_ppf
+
+    v = [float(x) for x in xs]
+    if len(v) < 2:
+        return None
+    m, s = statistics.fmean(v), statistics.stdev(v)
+    h = t_ppf(1.0 - (1.0 - level) / 2.0, len(v) - 1) * s / math.sqrt(len(v))
+    return m - h, m + h
 
 
 def mean_std(xs: Sequence[float]) -> tuple[float | None, float | None]:
