@@ -17,7 +17,7 @@ import pytest
 
 from harness.campaigns import search
 from harness.campaigns.campaign import Progress, parse_params, run_campaign
-from harness.config import load_scenario
+from harness.config import load_scenario, load_scenario_text
 from harness.errors import InputError
 from harness.flying.executor import FlightSetup, Job, LocalExecutor, SerialExecutor
 from harness.model import Evaluation, Input, Mission, RunResult, Status
@@ -29,8 +29,10 @@ PAPER = load_scenario(REPO / "scenarios" / "paper.yaml")
 GRAMMAR = load_scenario(REPO / "scenarios" / "grammar.yaml")
 SP = InputSpace.from_scenario(PAPER)
 GSP = InputSpace.from_scenario(GRAMMAR)
-ALGOS = ["random", "hcrr", "ar", "tpe", "cmaes"]
-FAST = {"ar": {"k": 4}}          # AR's default k = 30 is slow for unit tests; the logic is the same
+ALGOS = ["random", "hcrr", "ar", "tpe", "cmaes", "surrogate"]
+# AR's default k = 30 is slow for unit tests (the logic is the same); the surrogate's model takes over
+# after 4 inputs instead of 10, so the short campaigns here exercise it
+FAST = {"ar": {"k": 4}, "surrogate": {"init": 4, "pool": 200, "local": 20}}
 
 
 def synthetic(sp: InputSpace, inp: Input) -> float | None:
@@ -380,9 +382,13 @@ def test_bad_input_is_one_line_and_loses_nothing(tmp_path):
         campaign(db, "hcrr", n=3, seed=2, resume=True, name=s.name)
     with pytest.raises(InputError, match=r"--algorithm: campaign .* runs 'hcrr', not 'random'"):
         campaign(db, "random", n=3, resume=True, name=s.name)
-    other = dataclasses.replace(PAPER, text=PAPER.text + "\n# edited\n")
+    edited = PAPER.text.replace("capacity_mah: 5100", "capacity_mah: 4000")
+    assert edited != PAPER.text
+    other = load_scenario_text(edited, PAPER.source)
     with pytest.raises(InputError, match=r"paper\.yaml: the scenario differs"):
         campaign(db, "hcrr", n=3, resume=True, scenario=other)
+    # a comment or the layout is not the scenario: a campaign resumes with an edited but equal file
+    campaign(db, "hcrr", n=3, resume=True, scenario=dataclasses.replace(PAPER, text=PAPER.text + "\n# edited\n"))
     with pytest.raises(InputError, match=r"hcrr\.climb: must be at least 1"):
         run_campaign(PAPER, "hcrr", 3, 1, tmp_path / "c.db", params={"climb": 0}, executor=SerialExecutor(None))
     with pytest.raises(InputError, match=r"--param: campaign .* cannot change on resume"):
