@@ -68,7 +68,7 @@ fidelity: $(STAMP)
 	@$(call REPORT,$(RESULTS)/fidelity.db,$(RESULTS)/fidelity-report)
 
 # -- search campaigns ----------------------------------------------------------------------------
-# make random | hcrr | ar | tpe | cmaes   one campaign: ITER evaluations, seed SEED, on SCENARIO,
+# make random | hcrr | ar | tpe | cmaes | surrogate   one campaign: ITER evaluations, seed SEED, on SCENARIO,
 #                                         stored in results/<algorithm>.db, then its report
 # make compare                            every algorithm x seeds 1..SEEDS (the paper's trials),
 #                                         one database per algorithm in results/compare/, one report
@@ -93,7 +93,7 @@ SEED       ?= 1
 SEEDS      ?= 10
 WORKERS    ?=
 RESULTS    ?= results
-ALGORITHMS ?= random hcrr ar tpe cmaes
+ALGORITHMS ?= random hcrr ar tpe cmaes surrogate
 SEARCH_ARGS ?=
 # CONFIRM_TOP=K CONFIRM_REPEATS=R: how many of each campaign's best findings are flown again, and how
 # often (default: the scenario's search.confirm, 3 x 3)
@@ -106,9 +106,9 @@ SEARCH = $(CPSDIFF) search --scenario $(SCENARIO) $(REAL_ARGS) $(if $(WORKERS),-
 REPORT = if $(CPSDIFF) report --help >/dev/null 2>&1; then $(CPSDIFF) report $(1) --out $(2); \
 	else echo "cpsdiff report is not available yet: no report in $(2)"; fi
 
-.PHONY: random hcrr ar tpe cmaes compare
+.PHONY: random hcrr ar tpe cmaes surrogate compare
 
-random hcrr ar tpe cmaes: $(STAMP)
+random hcrr ar tpe cmaes surrogate: $(STAMP)
 	@mkdir -p $(RESULTS)
 	$(SEARCH) --algorithm $@ --iterations $(ITER) --seed $(SEED) --db $(RESULTS)/$@.db
 	@$(call REPORT,$(RESULTS)/$@.db,$(RESULTS)/$@-report)

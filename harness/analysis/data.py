@@ -21,13 +21,14 @@ DEFAULT_AT = (10, 30, 100, 1000)      # the budgets of the summary and the compa
 DPI = 160
 
 
-ALGORITHM_ORDER = ("random", "hcrr", "ar", "tpe", "cmaes")
+ALGORITHM_ORDER = ("random", "hcrr", "ar", "tpe", "cmaes", "surrogate")
 
 
-ALGORITHM_COLOURS = {"random": "#636363", "hcrr": "#2ca02c", "ar": "#d62728", "tpe": "#9467bd", "cmaes": "#8c564b"}
+ALGORITHM_COLOURS = {"random": "#636363", "hcrr": "#2ca02c", "ar": "#d62728", "tpe": "#9467bd", "cmaes": "#8c564b",
+                     "surrogate": "#e377c2"}
 
 
-_EXTRA_COLOURS = ("#17becf", "#bcbd22", "#e377c2", "#393b79", "#637939", "#843c39")
+_EXTRA_COLOURS = ("#17becf", "#bcbd22", "#393b79", "#637939", "#843c39", "#7f7f7f")
 
 
 SIDE_COLOURS = {"a": "#1f77b4", "b": "#ff7f0e"}         # autopilot A blue, B orange, in every figure

@@ -13,7 +13,9 @@ figure is the harness's own cost. One campaign of the largest N per algorithm; f
   evaluation, so theirs grow, and the figure says by how much).
 
 A real paired evaluation takes seconds, so a few ms per evaluation is noise next to it; AR's
-proposal (about 0.2 s, most of it the k x k partial decodes, not the distances) is not.
+proposal (about 0.2 s, most of it the k x k partial decodes, not the distances) is not. The
+surrogate's model is fitted from running sums (O(F^3) per proposal however long the campaign), so its
+cost per evaluation stays flat after its first `init` random ones.
 CPSDIFF_BENCH_SCALING_MAX caps N (default 1000; AR's campaign of 1000 takes a few minutes).
 """
 from __future__ import annotations
@@ -26,7 +28,7 @@ from typing import Iterator
 
 SIZES = (10, 100, 1000)
 WINDOW = 10
-ALGORITHMS = ("random", "hcrr", "ar", "tpe", "cmaes")
+ALGORITHMS = ("random", "hcrr", "ar", "tpe", "cmaes", "surrogate")
 
 
 def _objective(inp) -> tuple[float, float]:

@@ -9,7 +9,8 @@ same sequence of ask sizes and the same told results give the same proposals. Th
 campaign resume exactly: it replays the stored evaluations through ask/tell in index order.
 Failed evaluations (Diff None: a run that did not end ok) are skipped by the objective, never fatal.
 
-Registered: random, hcrr, ar (the paper's three) and tpe (optuna's TPE), cmaes (CMA-ES from `cma`).
+Registered: random, hcrr, ar (the paper's three), tpe (optuna's TPE), cmaes (CMA-ES from `cma`) and
+surrogate (a model of each autopilot's charge per mission item, fitted as the campaign goes).
 A new algorithm: a module here with a subclass of `base.Algorithm`, and one line in ALGORITHMS.
 """
 from __future__ import annotations
@@ -29,6 +30,7 @@ ALGORITHMS: dict[str, str] = {
     "ar": "harness.campaigns.search.ar:AdaptiveRandom",
     "tpe": "harness.campaigns.search.tpe:TPESearch",
     "cmaes": "harness.campaigns.search.cmaes:CMAESSearch",
+    "surrogate": "harness.campaigns.search.surrogate:SurrogateSearch",
 }
 
 
