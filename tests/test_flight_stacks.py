@@ -156,6 +156,30 @@ def test_scurve_leg_reaches_destination_within_limits():
     assert leg.eval(leg.t_end - 1e-9)[0] == pytest.approx(3.0, abs=1e-6)
 
 
+def test_scurve_ramps_jerk_as_raised_cosines_within_the_snap():
+    snap = 1.0 * math.pi / (2.0 * 0.15) * 0.5        # WPNAV_JERK 1, ATC_INPUT_TC 0.15 (calc_scurve_jerk_and_snap)
+    for length in (0.05, 3.0, 20.0, 100.0):
+        plain, cos = SCurve(), SCurve()
+        plain.calculate_track((0, 0, -20), (length, 0, -20), 10.0, 2.5, 1.5, 2.5, 1.0, 1.0)
+        cos.calculate_track((0, 0, -20), (length, 0, -20), 10.0, 2.5, 1.5, 2.5, 1.0, 1.0, snap)
+        assert cos.t_end > plain.t_end                # the ramps cost time on every leg
+        dt = 1e-3
+        t, prev_a, prev_j = dt, 0.0, 0.0
+        while t < cos.t_end:
+            p, v, a = cos.eval(t)
+            j = (a - prev_a) / dt
+            assert abs(j) <= 1.0 + 1e-6 and v <= 10.0 + 1e-9 and abs(a) <= 2.5 + 1e-9
+            if t > 2 * dt:
+                assert abs(j - prev_j) <= snap * dt * 1.01 + 1e-9    # no step in jerk
+            prev_a, prev_j = a, j
+            t += dt
+        end = cos.eval(cos.t_end - 1e-9)
+        assert end[0] == pytest.approx(length, abs=1e-6) and abs(end[1]) < 1e-6
+    # a 20 m leg from rest to rest as ArduCopter plans it: top speed 4.43 m/s, 9.04 s
+    cos.calculate_track((0, 0, 0), (20, 0, 0), 10.0, 2.5, 1.5, 2.5, 1.0, 1.0, snap)
+    assert cos.speed_max == pytest.approx(4.426, abs=1e-3) and cos.t_end == pytest.approx(9.037, abs=1e-3)
+
+
 def test_scurve_blends_straight_waypoints_without_slowing_and_slows_at_corners():
     def min_speed(turn):
         a, b, p = SCurve(), SCurve(), SCurve()

@@ -1,6 +1,7 @@
 """Waypoint navigation of the ArduCopter-like: S-curve legs, corner blending, the track and speed scalers, auto yaw.
 
-Follows libraries/AC_WPNav/AC_WPNav.cpp at ArduPilot 90700977 (set_wp_destination,
+Follows libraries/AC_WPNav/AC_WPNav.cpp at ArduPilot 90700977 (set_wp_destination, the legs' snap of
+calc_scurve_jerk_and_snap,
 set_wp_destination_next, advance_wp_target_along_track with its track scaler, set_speed_xy's shaped
 speed offset, WPNAV_RADIUS and WPNAV_ACCEL_C for a "fast" waypoint), the legs of
 libraries/AP_Math/SCurve.cpp (sitl/control/scurve.py) and the yaw of
@@ -42,6 +43,14 @@ class WpNav:
         accel = max(0.5, p["WPNAV_ACCEL"] * 0.01)
         self.accel_c = p["WPNAV_ACCEL_C"] * 0.01 if p["WPNAV_ACCEL_C"] > 0 else 2.0 * accel
         self.jerk = max(0.1, p["WPNAV_JERK"]) if p["WPNAV_JERK"] > 0 else accel
+        # the legs' snap (calc_scurve_jerk_and_snap): a lean follows ATC_INPUT_TC, so a change of
+        # acceleration ramps its jerk over 2 x ATC_INPUT_TC, within the roll/pitch acceleration
+        # limits, then halved
+        snap = self.jerk * math.pi / (2.0 * max(p["ATC_INPUT_TC"], 0.1))
+        ang_acc = min(p["ATC_ACCEL_R_MAX"], p["ATC_ACCEL_P_MAX"]) * 0.01 * math.pi / 180.0 * 9.80665
+        if ang_acc > 0.0:
+            snap = min(snap, ang_acc)
+        self.snap = 0.5 * snap
         self.yaw_along = int(p["WP_YAW_BEHAVIOR"]) in (1, 2, 3)
 
     def reset(self) -> None:
@@ -61,7 +70,8 @@ class WpNav:
 
     def _plan(self, leg: SCurve, origin: Point, dest: Point) -> None:
         pos = self.pos
-        leg.calculate_track(origin, dest, self.speed, pos.speed_up, pos.speed_dn, pos.accel, pos.accel_zmax, self.jerk)
+        leg.calculate_track(origin, dest, self.speed, pos.speed_up, pos.speed_dn, pos.accel, pos.accel_zmax, self.jerk,
+                          self.snap)
 
     def set_speed_xy(self, speed: float) -> None:
         """The horizontal speed from now on (DO_CHANGE_SPEED, RTL_SPEED), reached through the shaped offset."""

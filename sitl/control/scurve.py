@@ -3,9 +3,12 @@
 Follows libraries/AP_Math/SCurve.cpp (calculate_track, the segments) and AC_WPNav.cpp's
 advance_wp_target_along_track at ArduPilot 90700977.
 
-A leg runs from an origin to a destination with a 7-segment constant-jerk speed profile (jerk up,
-constant acceleration, jerk down, cruise, and the mirror image to a stop). ArduPilot shapes jerk
-with raised cosines limited by snap; here jerk is piecewise constant (documented simplification).
+A leg runs from an origin to a destination with a jerk-limited speed profile: a rise (a jerk
+pulse, constant acceleration, the opposite pulse), cruise, and the mirror image to a stop. As in
+ArduPilot each jerk pulse ramps its jerk up and down as a raised cosine limited by the snap
+(rising, constant, falling: jerk x pi / (2 snap) for each ramp), so a leg takes longer than with
+piecewise constant jerk (snap 0 here, which is also kept); a short leg flies the quickest such
+profile that fits in it (its top speed found by bisection).
 
 `advance_legs` blends a finishing leg into the next one as ArduPilot's advance_target_along_track
 does: once this leg is decelerating and the next leg's acceleration phase would overlap it, the
@@ -20,6 +23,21 @@ import math
 from .mathutil import kinematic_limit
 
 _sqrt = math.sqrt
+
+
+def _seg_eval(s: float, h: float, c: float, w: float, p0: float, v0: float, a0: float) -> tuple[float, float, float]:
+    """Position, speed, acceleration s into a segment: constant jerk h (c = 0), or a raised-cosine
+    jerk ramp of peak 2 h (c = -1 rising from 0, c = +1 falling to 0, frequency w = pi / duration)."""
+    if c == 0.0:
+        return (p0 + v0 * s + 0.5 * a0 * s * s + h * s * s * s / 6.0,
+                v0 + a0 * s + 0.5 * h * s * s,
+                a0 + h * s)
+    k = 1.0 / w
+    ws = w * s
+    sn = math.sin(ws)
+    return (p0 + v0 * s + 0.5 * a0 * s * s + h * (s * s * s / 6.0 + c * k * k * s - c * k * k * k * sn),
+            v0 + a0 * s + h * (0.5 * s * s + c * k * k * (1.0 - math.cos(ws))),
+            a0 + h * (s + c * k * sn))
 
 
 class SCurve:
@@ -42,8 +60,12 @@ class SCurve:
         self.t_decel_start = 0.0
 
     def calculate_track(self, origin, destination, speed_xy: float, speed_up: float, speed_down: float,
-                        accel_xy: float, accel_z: float, jerk: float) -> None:
-        """Plan the leg origin -> destination (NED metres) within the given limits."""
+                        accel_xy: float, accel_z: float, jerk: float, snap: float = 0.0) -> None:
+        """Plan the leg origin -> destination (NED metres) within the given limits.
+
+        With `snap` > 0 each change of acceleration ramps its jerk up and down as a raised cosine
+        lasting jerk x pi / (2 snap) (ArduPilot's jerk profile); 0 is constant jerk (infinite snap).
+        """
         self.init()
         ox, oy, oz = origin
         dx = destination[0] - ox
@@ -63,44 +85,67 @@ class SCurve:
         if vm <= 0.0 or am <= 0.0 or jm <= 0.0:
             self.length = 0.0
             return
-        self._build(length, vm, am, jm)
+        self._build(length, vm, am, jm, snap)
 
-    def _build(self, L: float, vm: float, am: float, jm: float) -> None:
-        if vm * jm >= am * am:
-            tj = am / jm
-            ta = vm / am - tj
-            d_acc = 0.5 * vm * (vm / am + tj)
-        else:
-            tj = _sqrt(vm / jm)
-            ta = 0.0
-            d_acc = vm * tj
+    @staticmethod
+    def _accel_phase(v: float, am: float, jm: float, tr: float, snap: float) -> tuple[float, float, float, float]:
+        """The quickest rise from rest to speed v: (jerk, cosine ramp time, constant-jerk time, constant-accel time).
+
+        The rise is a jerk pulse up to the peak acceleration (ramp, constant jerk, ramp), that
+        acceleration held, and the mirror pulse down to zero acceleration.
+        """
+        t2max = am / jm - tr
+        if t2max >= 0.0 and v >= am * (2.0 * tr + t2max):
+            return jm, tr, t2max, v / am - 2.0 * tr - t2max
+        if v >= 2.0 * jm * tr * tr:
+            # peak acceleration below am, no constant part: v = jm (tr + t2) (2 tr + t2)
+            return jm, tr, 0.5 * (_sqrt(tr * tr + 4.0 * v / jm) - 3.0 * tr), 0.0
+        # a tiny rise: shorter ramps at the same snap (jerk 2 snap tr / pi), nothing constant
+        tr = (v * math.pi / (4.0 * snap)) ** (1.0 / 3.0) if snap > 0.0 else 0.0
+        return 2.0 * snap * tr / math.pi, tr, 0.0, 0.0
+
+    def _build(self, L: float, vm: float, am: float, jm: float, snap: float) -> None:
+        tr = jm * math.pi / (2.0 * snap) if snap > 0.0 else 0.0
+
+        def half(v: float) -> tuple[float, tuple[float, float, float, float]]:
+            ph = self._accel_phase(v, am, jm, tr, snap)
+            _, r, t2, t4 = ph
+            return v * (2.0 * (2.0 * r + t2) + t4) * 0.5, ph      # distance: the rise is symmetric
+
         vp = vm
+        d_acc, ph = half(vm)
         if 2.0 * d_acc > L:
-            k = am * am / jm
-            vp = 0.5 * (-k + _sqrt(k * k + 4.0 * am * L))
-            if vp * jm >= am * am:
-                tj = am / jm
-                ta = vp / am - tj
-            else:
-                vp = (0.5 * L * _sqrt(jm)) ** (2.0 / 3.0)
-                tj = _sqrt(vp / jm)
-                ta = 0.0
-            d_acc = 0.5 * L
+            lo, hi = 0.0, vm
+            for _ in range(48):
+                mid = 0.5 * (lo + hi)
+                if 2.0 * half(mid)[0] > L:
+                    hi = mid
+                else:
+                    lo = mid
+            vp = lo
+            d_acc, ph = half(vp)
+        j, r, t2, t4 = ph
         tc = max(0.0, (L - 2.0 * d_acc) / vp) if vp > 0.0 else 0.0
-        jp = jm
-        phases = ((tj, jp), (ta, 0.0), (tj, -jp), (tc, 0.0), (tj, -jp), (ta, 0.0), (tj, jp))
+        w = math.pi / r if r > 0.0 else 0.0
+        h = 0.5 * j
+
+        def pulse(sign: float) -> tuple:
+            # (duration, jerk factor, cosine kind, frequency): kind -1 rising jerk, +1 falling, 0 constant
+            return ((r, sign * h, -1.0, w), (t2, sign * j, 0.0, 0.0), (r, sign * h, 1.0, w))
+        phases = (pulse(1.0) + ((t4, 0.0, 0.0, 0.0),) + pulse(-1.0) + ((tc, 0.0, 0.0, 0.0),)
+                  + pulse(-1.0) + ((t4, 0.0, 0.0, 0.0),) + pulse(1.0))
         segs = []
         t = p = v = a = 0.0
-        for dur, j in phases:
-            segs.append((t + dur, j, t, p, v, a))
-            p += v * dur + 0.5 * a * dur * dur + j * dur * dur * dur / 6.0
-            v += a * dur + 0.5 * j * dur * dur
-            a += j * dur
+        for dur, hh, c, ww in phases:
+            if dur <= 0.0:
+                continue
+            segs.append((t + dur, hh, c, ww, t, p, v, a))
+            p, v, a = _seg_eval(dur, hh, c, ww, p, v, a)
             t += dur
         self.segs = segs
         self.speed_max = vp
         self.t_end = t
-        self.t_accel_end = 2.0 * tj + ta
+        self.t_accel_end = 2.0 * (2.0 * r + t2) + t4
         self.t_decel_start = self.t_accel_end + tc
 
     # ---------------------------------------------------------------- evaluation
@@ -113,12 +158,9 @@ class SCurve:
             return self.length, 0.0, 0.0
         if t <= 0.0:
             return 0.0, 0.0, 0.0
-        for te, j, t0, p0, v0, a0 in segs:
+        for te, h, c, w, t0, p0, v0, a0 in segs:
             if t < te:
-                s = t - t0
-                return (p0 + v0 * s + 0.5 * a0 * s * s + j * s * s * s / 6.0,
-                        v0 + a0 * s + 0.5 * j * s * s,
-                        a0 + j * s)
+                return _seg_eval(t - t0, h, c, w, p0, v0, a0)
         return self.length, 0.0, 0.0
 
     def advance(self, dt: float) -> None:
