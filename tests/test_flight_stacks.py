@@ -402,6 +402,35 @@ class _PlainSensors:
         return g
 
 
+def test_px4_hover_thrust_update_moves_the_integrator_not_the_thrust():
+    """A new hover thrust estimate does not step the thrust (PositionControl::updateHoverThrust)."""
+    stack = Px4Stack()
+    veh = Vehicle(HOME)
+    est = Estimator(HOME, Sensors(1))
+    dt = veh.dt
+    stack.update(est.update(veh.state), dt)
+    stack.set_mission(mission("px4", [(TAKEOFF, None, None, 10.0, 0.0), (LOITER_TIME, 0.0, 0.0, 10.0, 30.0),
+                                      (LAND, None, None, 0.0, 0.0)]))
+    assert stack.start_mission(0)[0]
+    motors = (0.0, 0.0, 0.0, 0.0)
+    while veh.state.time_s < 25.0:                      # hovering at 10 m
+        motors = stack.update(est.update(veh.step(motors)), dt)
+    pc, hte = stack.m.pos_control, stack.m.hover
+    update = hte.update
+
+    def jump(*args):
+        update(*args)
+        hte.hover += 0.05                               # the estimate moves by 0.05 in one step
+    hte.update = jump
+    thrust, hover, vi = pc.thrust, hte.hover, pc.vel_int[2]
+    ticks = stack.nav_ticks
+    while stack.nav_ticks == ticks:
+        motors = stack.update(est.update(veh.step(motors)), dt)
+    assert hte.hover == pytest.approx(hover + 0.05, abs=0.01)
+    assert abs(pc.thrust - thrust) < 0.01               # not 0.05: the integrator took the change
+    assert pc.vel_int[2] > vi + 0.5                      # down: less acceleration from the larger hover thrust
+
+
 def test_the_c_estimator_is_the_python_one_bit_for_bit() -> None:
     """sitl/_estimator.c against Estimator.update's Python on flown states: GPS fixes, a reset, the sensor
     model's bare readings or its sample objects (no gps_due_s, 2D fixes); every field's bits."""

@@ -7,7 +7,8 @@ filtered acceleration, MPC_VELD_LP), acceleration to thrust with horizontal/vert
 tilt limit (MPC_TILTMAX_AIR, MPC_TILTMAX_LND until flying), thrust limits with vertical priority and
 MPC_THR_XY_MARG, vertical and horizontal anti-windup; the attitude setpoint from the thrust direction
 and the yaw (ControlMath.cpp bodyzToAttitude); the takeoff ramp's climb limit of
-MulticopterPositionControl.cpp (Takeoff::updateRamp).
+MulticopterPositionControl.cpp (Takeoff::updateRamp); a new hover thrust estimate taken in
+without a thrust step (updateHoverThrust moves the vertical integrator by the difference).
 """
 from __future__ import annotations
 
@@ -72,6 +73,7 @@ class PositionControl:
         self.vel_int = [0.0, 0.0, 0.0]
         self.q_sp: Quat = (1.0, 0.0, 0.0, 0.0)
         self.thrust = 0.0
+        self.acc_z = 0.0                      # the last vertical acceleration setpoint (updateHoverThrust)
         self.configure(params)
 
     def configure(self, p: dict[str, float]) -> None:
@@ -113,6 +115,11 @@ class PositionControl:
             thr = self._thrust(est, dt, triplet, task, takeoff, land, hover, params)
             if params["MPC_USE_HTE"] and not land.landed and takeoff.state == FLIGHT:
                 hte.update(self.thrust, est.euler, self.vel_dot[2], dt)
+                if hte.hover != hover:
+                    # updateHoverThrust: the integrator absorbs the change, so the thrust does not jump
+                    # (a = (a - g) x old / new + g keeps (a - g) x hover / g)
+                    az = self.acc_z
+                    self.vel_int[2] += (az - GRAVITY) * hover / hte.hover + GRAVITY - az
         self.thrust = math.sqrt(thr[0] * thr[0] + thr[1] * thr[1] + thr[2] * thr[2])
         self.q_sp = body_z_to_attitude(thr, task.yaw_sp_prev)
 
@@ -163,6 +170,7 @@ class PositionControl:
                ve[2] * kv[2] + vi[2] - vdot[2] * kd[2] + aff[2]]
         if not xy:
             acc[0] = acc[1] = 0.0
+        self.acc_z = acc[2]
         # acceleration -> thrust (ACC_DECOUPLE: tilt from horizontal acceleration only)
         bx, by, bz = -acc[0], -acc[1], GRAVITY
         bn = math.sqrt(bx * bx + by * by + bz * bz)
