@@ -402,6 +402,26 @@ class _PlainSensors:
         return g
 
 
+def test_px4_reports_pwm_1001_while_spooling_up_only():
+    """Armed at zero thrust for COM_SPOOLUP_TIME: 0.001 (PWM 1001) as PX4 SITL reports; 0 disarmed."""
+    stack = Px4Stack()
+    veh = Vehicle(HOME)
+    est = Estimator(HOME, Sensors(1))
+    dt = veh.dt
+    assert stack.update(est.update(veh.state), dt) == (0.0, 0.0, 0.0, 0.0)
+    stack.set_mission(mission("px4", [(TAKEOFF, None, None, 5.0, 0.0), (LAND, None, None, 0.0, 0.0)]))
+    assert stack.start_mission(0)[0]
+    motors = (0.0, 0.0, 0.0, 0.0)
+    seen = []
+    while veh.state.time_s < 0.9:                       # COM_SPOOLUP_TIME 1 s
+        motors = stack.update(est.update(veh.step(motors)), dt)
+        seen.append(motors)
+    assert all(m == (0.001, 0.001, 0.001, 0.001) for m in seen[1:])
+    while veh.state.time_s < 3.0:                       # then the ramp: thrust rises
+        motors = stack.update(est.update(veh.step(motors)), dt)
+    assert min(motors) > 0.05
+
+
 def test_px4_hover_thrust_update_moves_the_integrator_not_the_thrust():
     """A new hover thrust estimate does not step the thrust (PositionControl::updateHoverThrust)."""
     stack = Px4Stack()

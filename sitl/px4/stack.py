@@ -23,6 +23,9 @@ from sitl.px4.takeoff import FLIGHT, RAMPUP, READY, SPOOLUP
 POS_HZ = 50.0
 ATT_HZ = 200.0
 _ZERO4 = (0.0, 0.0, 0.0, 0.0)
+# spooling up after arming (COM_SPOOLUP_TIME, zero thrust): PX4 SITL reports PWM 1001 on every motor
+# there (measured on the shared build), so its motors count as running from the arming on
+_IDLE4 = (0.001, 0.001, 0.001, 0.001)
 _px4rate = native.load("sitl.px4._px4rate")       # the rate controller with the allocation in C (setup.py; optional)
 
 
@@ -192,7 +195,7 @@ class Px4Stack:
         thrust = m.pos_control.thrust
         if thrust <= 0.0 and (m.land.landed or m.takeoff.state in (SPOOLUP, READY)):
             rate.reset()
-            return _ZERO4
+            return _IDLE4 if m.takeoff.state == SPOOLUP else _ZERO4
         integrate = not (m.land.landed or not m.takeoff.airborne)
         c = self._c_rate
         if c is not None:                    # the same in C (sitl/px4/_px4rate.c)
