@@ -402,6 +402,36 @@ class _PlainSensors:
         return g
 
 
+def test_px4_flies_a_climbing_leg_as_a_straight_line():
+    """One 3D direction within both speed limits: the climb and the distance progress together."""
+    stack = Px4Stack()
+    veh = Vehicle(HOME)
+    est = Estimator(HOME, Sensors(1))
+    dt = veh.dt
+    stack.update(est.update(veh.state), dt)
+    stack.set_mission(mission("px4", [(TAKEOFF, None, None, 10.0, 0.0), (WAYPOINT, 30.0, 0.0, 20.0, 1.0),
+                                      (LAND, None, None, 0.0, 0.0)]))
+    assert stack.start_mission(0)[0]
+    motors = (0.0, 0.0, 0.0, 0.0)
+    start = None
+    worst = 0.0
+    while veh.state.time_s < 120.0:
+        motors = stack.update(est.update(veh.step(motors)), dt)
+        ev = stack.events
+        if 0 in ev.reached and start is None:
+            start = veh.state.pos_ned
+        if 1 in ev.reached:
+            break
+        ev.clear()
+        if start is not None:
+            n, _, d = veh.state.pos_ned
+            fn = (n - start[0]) / (30.0 - start[0])
+            fz = (start[2] - d) / (20.0 + start[2])
+            if 0.1 < fn < 0.9:
+                worst = max(worst, abs(fn - fz))
+    assert start is not None and worst < 0.15, worst
+
+
 def test_px4_reports_pwm_1001_while_spooling_up_only():
     """Armed at zero thrust for COM_SPOOLUP_TIME: 0.001 (PWM 1001) as PX4 SITL reports; 0 disarmed."""
     stack = Px4Stack()

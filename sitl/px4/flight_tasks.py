@@ -3,9 +3,10 @@
 Follows src/modules/flight_mode_manager/tasks/Auto/FlightTaskAuto.cpp (the triplet, the L1-style
 crossing point while turning, _updateTrajConstraints, the yaw toward the waypoint for MPC_YAW_MODE 0
 rate-limited by MPC_YAWRAUTO_MAX, reActivate on the ground) with src/lib/motion_planning/
-PositionSmoothing.cpp (_generateVelocitySetpoint, the time stretch when the vehicle lags more than
-MPC_XY_ERR_MAX), VelocitySmoothing.cpp (sitl/control/velsmooth.py) and TrajMath.hpp
-(computeMaxSpeedFromDistance, computeMaxSpeedInWaypoint) at PX4 02e73e3b. Simplification
+PositionSmoothing.cpp (_generateVelocitySetpoint: one 3D direction scaled to the horizontal and
+vertical speed limits; the time stretch when the vehicle lags more than MPC_XY_ERR_MAX),
+VelocitySmoothing.cpp (sitl/control/velsmooth.py) and TrajMath.hpp (computeMaxSpeedFromDistance,
+computeMaxSpeedInWaypoint, clampToXYNorm, clampToZNorm) at PX4 02e73e3b. Simplification
 (sitl/README.md): the vertical time stretch of PX4 main is not included.
 """
 from __future__ import annotations
@@ -133,13 +134,31 @@ class FlightTask:
             xy_speed = min(self._max_speed_prev, xy_speed)
         else:
             self._max_speed_prev = xy_speed
+        # one 3D direction scaled to fit both limits: the slower axis limits the other, so a leg that
+        # changes altitude is flown as a straight line (clampToXYNorm / clampToZNorm, accuracy 0.5)
         dx = cross[0] - pos_traj[0]
         dy = cross[1] - pos_traj[1]
         dz = cross[2] - pos_traj[2]
-        dxy = math.sqrt(dx * dx + dy * dy)
-        ux, uy = (dx / dxy, dy / dxy) if dxy > 1e-6 else (0.0, 0.0)
-        zs = 1.0 if dz > 1e-6 else (-1.0 if dz < -1e-6 else 0.0)
-        return (ux * xy_speed, uy * xy_speed, zs * z_speed)
+        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if d <= 1e-6:
+            return (0.0, 0.0, 0.0)
+        k = math.sqrt(xy_speed * xy_speed + z_speed * z_speed) / d
+        vx, vy, vz = dx * k, dy * k, dz * k
+        vxy = math.sqrt(vx * vx + vy * vy)
+        if vxy > 1e-6 and xy_speed < vxy:
+            f = xy_speed / vxy
+            if xy_speed < 0.5 and vxy < 0.5:
+                vx, vy = vx * f, vy * f
+            else:
+                vx, vy, vz = vx * f, vy * f, vz * f
+        az = abs(vz)
+        if az > 1e-6 and z_speed < az:
+            f = z_speed / az
+            if z_speed < 0.5 and az < 0.5:
+                vz *= f
+            else:
+                vx, vy, vz = vx * f, vy * f, vz * f
+        return (vx, vy, vz)
 
     def _limits(self, vz_sp: float, low_takeoff: bool, z: float, p: dict[str, float]) -> None:
         """The smoothing's limits (_updateTrajConstraints); below MPC_LAND_ALT1 a takeoff climbs at MPC_TKO_SPEED."""
