@@ -484,12 +484,14 @@ def test_real_arducopter_against_itself_has_no_regression(tmp_path):
 
 @pytest.mark.skipif(not PX4, reason=ENABLE_HINT)
 def test_real_px4_planted_one_percent_is_detected_within_five_repeats(tmp_path):
-    """MPC_LAND_SPEED 0.7 -> 0.67 m/s (a slower descent) costs about 1.5 % on these missions."""
+    """MPC_LAND_SPEED 0.7 -> 0.67 m/s (a slower descent) costs about 1.1 to 1.4 % on smoke.
+
+    Smoke alone: on the 40 m dash the same change is +0.8 to +1.4 %, and on a machine at a load of 20
+    its 95 % interval after 5 flights a side (-0.7 .. +2.3 %) still crossed the threshold: a test of
+    the noise of the machine, not of the check (docs/suites.md gives the dash's figures)."""
     t0 = time.monotonic()
-    (tmp_path / "smoke.yaml").write_text((REPO / "scenarios" / "smoke.yaml").read_text())
-    suite = _suite(tmp_path, "  - {name: smoke, scenario: smoke}\n"
-                             "  - {name: dash, scenario: short, mission: dash}\n",
-                   {"short": SHORT, "smoke": (REPO / "scenarios" / "smoke.yaml").read_text()})
+    suite = _suite(tmp_path, "  - {name: smoke, scenario: smoke}\n",
+                   {"smoke": (REPO / "scenarios" / "smoke.yaml").read_text()})
     r = _check(suite, tmp_path / "px.db", "--baseline", f"px4:{PX4}", "--candidate", f"px4:{PX4}?MPC_LAND_SPEED=0.67",
                "--repeats", "2", "--max-repeats", "5", "--json")
     out = json.loads(r.stdout) if r.stdout else {}

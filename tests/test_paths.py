@@ -1,7 +1,8 @@
 """Every entry point with relative paths, from the repository root and from another folder, with spaces and a
 non-ASCII letter in every folder name, on real ArduCopter against real PX4: every run ok.
 
-The README's commands run from the repository root are the docs test's (tests/doccmds.py, `make docs-test`);
+The README's commands run from the repository root are the docs test's (tests/doccmds.py, `make docs-test`;
+it flies the README's real fly, promote and fidelity lines, so the root half here leaves those out);
 this is the other half: a user's own folder, their own scenario beside it, the shared builds named by
 relative paths, and output folders with spaces. It is what broke both real families before: PX4's
 start-up script split a run folder at its space, and ArduCopter was told to load parameter files by
@@ -85,12 +86,16 @@ def test_every_entry_point_with_relative_paths_and_spaces_on_the_real_pair(where
     def at(name: str) -> str:
         return str(rel / name)
 
-    fly = _cpsdiff(cwd, "fly", "--scenario", scen, "--mission", "tiny", "--a", ac, "--b", px4,
+    # from the repository root the docs test (tests/doccmds.py, CI's step after this suite) flies the README's
+    # real fly, promote and fidelity lines as typed (relative default outputs); the root half here flies the rest
+    root = cwd == Path(REPO)
+    fly = {} if root else _cpsdiff(cwd, "fly", "--scenario", scen, "--mission", "tiny", "--a", ac, "--b", px4,
                    "--out", at("out put/fly é"), "--json")
-    assert (fly["a"]["status"], fly["b"]["status"]) == ("ok", "ok"), (fly["a"]["reason"], fly["b"]["reason"])
-    assert Path(fly["logs"]) == here / "out put" / "fly é"
-    assert (here / "out put" / "fly é" / "b" / "px4" / "rootfs").is_dir()            # moved back in place
-    assert not (here / "out put" / "fly é" / "b" / "px4").is_symlink()
+    if not root:
+        assert (fly["a"]["status"], fly["b"]["status"]) == ("ok", "ok"), (fly["a"]["reason"], fly["b"]["reason"])
+        assert Path(fly["logs"]) == here / "out put" / "fly é"
+        assert (here / "out put" / "fly é" / "b" / "px4" / "rootfs").is_dir()            # moved back in place
+        assert not (here / "out put" / "fly é" / "b" / "px4").is_symlink()
 
     s = _cpsdiff(cwd, "search", "--scenario", scen, "--a", ac, "--b", px4, "--db", at("res ults/tiny real.db"),
                  "--seed", "2", *common, "--json")
@@ -105,17 +110,20 @@ def test_every_entry_point_with_relative_paths_and_spaces_on_the_real_pair(where
     assert all(step["status"] == "ok" for step in m["steps"] if step["flown"]), m["steps"]
     assert any(p.suffix == ".plan" for p in (here / "mini mal").iterdir())
 
-    p = _cpsdiff(cwd, "promote", at("res ults/tiny real.db"), "--a", ac, "--b", px4, "--top", "1", "--repeats", "1",
-                 *common, "--json")
-    assert [x["statuses"] for x in p["promoted"]] == [["ok"]], p
+    stores = [at("res ults/tiny real.db")]
+    if not root:
+        p = _cpsdiff(cwd, "promote", at("res ults/tiny real.db"), "--a", ac, "--b", px4, "--top", "1", "--repeats",
+                     "1", *common, "--json")
+        assert [x["statuses"] for x in p["promoted"]] == [["ok"]], p
 
-    f = _cpsdiff(cwd, "fidelity", "--scenario", scen, "--mission", "tiny", "--real-a", ac, "--real-b", px4,
-                 "--repeats", "1", "--db", at("res ults/fidelity é.db"), "--workers", "1", *common, "--json")
-    rows = f["rows"]
-    assert all(r[side]["builtin_status"] == "ok" and r[side]["real_statuses"] == ["ok"]
-               for r in rows for side in ("a", "b")), rows
+        f = _cpsdiff(cwd, "fidelity", "--scenario", scen, "--mission", "tiny", "--real-a", ac, "--real-b", px4,
+                     "--repeats", "1", "--db", at("res ults/fidelity é.db"), "--workers", "1", *common, "--json")
+        rows = f["rows"]
+        assert all(r[side]["builtin_status"] == "ok" and r[side]["real_statuses"] == ["ok"]
+                   for r in rows for side in ("a", "b")), rows
+        stores.append(at("res ults/fidelity é.db"))
 
-    _cpsdiff(cwd, "report", at("res ults/tiny real.db"), at("res ults/fidelity é.db"), "--out", at("the report"))
+    _cpsdiff(cwd, "report", *stores, "--out", at("the report"))
     assert (here / "the report" / "report.md").is_file() and (here / "the report" / "best.plan").is_file()
     assert not any(here.joinpath(n).exists() for n in ("results", "runs")), "a default leaked into the folder"
     assert cwd == Path(REPO) or not list(Path(REPO).glob("res ults*")), "a path was taken relative to the repository"
