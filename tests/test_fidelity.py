@@ -312,19 +312,21 @@ def loaded_machine_paper(tmp_path: Path) -> Path:
 
 
 @need_real
-def test_real_pair_two_paper_inputs_two_flights_each(tmp_path):
-    r = _cli("fidelity", "--scenario", str(loaded_machine_paper(tmp_path)), "--sample", "2", "--seed", "1",
+def test_real_pair_a_paper_input_two_flights(tmp_path):
+    """One sampled input flown twice on the real pair (the README's fidelity line, which the docs test runs,
+    samples more; the Diff correlation over several inputs is tested on the built-ins above)."""
+    r = _cli("fidelity", "--scenario", str(loaded_machine_paper(tmp_path)), "--sample", "1", "--seed", "1",
              "--real-a", f"arducopter:{ARDUCOPTER}", "--real-b", f"px4:{PX4}", "--repeats", "2", "--workers", "2",
              "--db", str(tmp_path / "real.db"), "--instance-base", REAL_BASE, "--json", timeout=3000.0)
     assert r.returncode == 0, r.stderr[-3000:]
     d = json.loads(r.stdout)
-    assert d["real_flights"] == 4 and d["builtin_flights"] == 2
+    assert d["real_flights"] == 2 and d["builtin_flights"] == 1
     for row in d["rows"]:
         for side in ("a", "b"):
             assert row[side]["builtin_status"] == "ok" and row[side]["real_statuses"] == ["ok", "ok"], row
         assert row["real_diff_n"] == 2 and row["real_diff_std"] is not None
     a, b = d["a"], d["b"]
-    assert a["n"] == 2 and b["n"] == 2
+    assert a["n"] == 1 and b["n"] == 1
     # bands, not figures: the ArduCopter-like within a few % of ArduCopter (1.3 % median measured); the
     # PX4-like within 30 % of PX4 (11 % below, before the gap work); the real flights' own spread small
     assert a["max_abs_energy_err_pct"] < 10.0, a
@@ -333,7 +335,7 @@ def test_real_pair_two_paper_inputs_two_flights_each(tmp_path):
         assert f["real_spread_max_pct"] is not None and f["real_spread_max_pct"] < 5.0, f
         assert abs(f["median_flight_time_err_pct"]) < 40.0
         assert f["phases"]["takeoff"]["real_mah"] > 0 and f["phases"]["landing"]["real_mah"] > 0
-    assert d["diff_n"] == 2
+    assert d["diff_n"] == 1
     assert not real_processes(str(tmp_path))
 
 
