@@ -2,7 +2,8 @@
 non-ASCII letter in every folder name, on real ArduCopter against real PX4: every run ok.
 
 The README's commands run from the repository root are the docs test's (tests/doccmds.py, `make docs-test`;
-it flies the README's real fly, promote and fidelity lines, so the root half here leaves those out);
+it flies `make real` (cpsdiff fly on the real pair, outputs under runs/) and the README's real promote and
+fidelity lines, so the root half here leaves those out);
 this is the other half: a user's own folder, their own scenario beside it, the shared builds named by
 relative paths, and output folders with spaces. It is what broke both real families before: PX4's
 start-up script split a run folder at its space, and ArduCopter was told to load parameter files by
@@ -86,8 +87,9 @@ def test_every_entry_point_with_relative_paths_and_spaces_on_the_real_pair(where
     def at(name: str) -> str:
         return str(rel / name)
 
-    # from the repository root the docs test (tests/doccmds.py, CI's step after this suite) flies the README's
-    # real fly, promote and fidelity lines as typed (relative default outputs); the root half here flies the rest
+    # from the repository root the docs test (tests/doccmds.py, CI's step after this suite) runs `make real` (fly
+    # on the real pair, relative outputs) and the README's real promote and fidelity lines as typed; the root
+    # half here flies the rest
     root = cwd == Path(REPO)
     fly = {} if root else _cpsdiff(cwd, "fly", "--scenario", scen, "--mission", "tiny", "--a", ac, "--b", px4,
                    "--out", at("out put/fly é"), "--json")
