@@ -8,6 +8,8 @@ process: the harness's own, a worker's, or an autopilot started in its run folde
 from __future__ import annotations
 
 import os
+from pathlib import Path
+from typing import Iterable
 
 
 def absolute(text: str) -> str:
@@ -22,3 +24,14 @@ def shown(path: str) -> str:
     if full == here or full.startswith(here.rstrip(os.sep) + os.sep):
         return os.path.relpath(full, here)
     return full
+
+
+def distinct(paths: Iterable[str | Path]) -> list[Path]:
+    """`paths` in order without repeats (two names of one file count once): a store named twice is read once."""
+    out, seen = [], set()
+    for p in paths:
+        key = Path(p).resolve()
+        if key not in seen:
+            seen.add(key)
+            out.append(Path(p))
+    return out

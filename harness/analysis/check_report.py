@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Sequence
 
 from harness.analysis.writers import Doc
+from harness.paths import distinct
 
 
 def load_checks(dbs: Sequence[str | Path]) -> list:
@@ -19,12 +20,7 @@ def load_checks(dbs: Sequence[str | Path]) -> list:
     from harness.campaigns.store import Store
 
     out = []
-    seen: set[Path] = set()
-    for db in dbs:
-        key = Path(db).resolve()
-        if key in seen:
-            continue
-        seen.add(key)
+    for db in distinct(dbs):
         with Store(db) as store:
             out += [stored_check(store, rec) for rec in store.checks()]
     return out

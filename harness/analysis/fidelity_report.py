@@ -18,6 +18,7 @@ from harness.analysis.data import DPI, SIDE_COLOURS
 from harness.analysis.figures import pyplot, save_figure
 from harness.analysis.tables import pct
 from harness.analysis.writers import Doc
+from harness.paths import distinct
 
 _FAMILY_HEADER = ["family", "built-in", "real", "inputs", "|energy err| median", "p90", "max", "signed mean",
                   "signed median", "flight time err (median)", "|flight time err| median", "|item energy err| median",
@@ -36,12 +37,7 @@ def load_studies(dbs: Sequence[str | Path]) -> list:
     from harness.campaigns.store import Store
 
     out = []
-    seen: set[Path] = set()
-    for db in dbs:
-        key = Path(db).resolve()
-        if key in seen:
-            continue
-        seen.add(key)
+    for db in distinct(dbs):
         with Store(db) as store:
             out += [summarize(store, st.id) for st in store.studies()]
     return out

@@ -49,22 +49,8 @@ def _field_error(name: str, problem: str) -> Exception:
 
 
 @dataclass(frozen=True)
-class ItemYaml:
-    """A mission item as harness/codec.py writes it (MAV_CMD number, position, params)."""
-
-    command: int
-    lat_deg: float = 0.0
-    lon_deg: float = 0.0
-    alt_m: float = 0.0
-    param1: float = 0.0
-    param2: float = 0.0
-    param3: float = 0.0
-    param4: float = 0.0
-
-
-@dataclass(frozen=True)
 class MissionYaml:
-    items: tuple[ItemYaml, ...]
+    items: tuple[MissionItem, ...]           # as harness/codec.py writes them (MAV_CMD number, position, params)
     name: str = ""
 
 
@@ -192,8 +178,7 @@ class Suite:
 
 
 def _input_of(y: InputYaml) -> Input:
-    items = tuple(MissionItem(int(it.command), it.lat_deg, it.lon_deg, it.alt_m, it.param1, it.param2, it.param3,
-                              it.param4) for it in y.mission.items)
+    items = tuple(y.mission.items)
     w = y.wind
     gust = None if w.gust is None else Gust(w.gust.direction_deg, w.gust.speed_mps, w.gust.duration_s, w.gust.start_s)
     return Input(Mission(items, y.mission.name), Wind(w.direction_deg, w.speed_mps, gust))
