@@ -129,3 +129,28 @@ def real_processes(marker: str) -> list[int]:
             if any(k in cmd for k in (b"arducopter", b"px4", b"aircraft.bridge", b"-m sitl")):
                 pids.append(int(d))
     return pids
+
+
+def sigkill_when(args: list[str], cwd: str | os.PathLike, log_path: os.PathLike, ready, timeout: float) -> None:
+    """Start `args` (stdout and stderr to `log_path`), poll `ready()` every 0.2 s, and SIGKILL the process once it
+    says yes: the kill -9 of a resume test. Fails with the log's tail when the process ended first or `ready`
+    never said yes within `timeout` s; the process is gone when this returns, whatever happens."""
+    import signal
+    import subprocess
+    import time
+
+    with open(log_path, "wb") as log:
+        proc = subprocess.Popen(args, cwd=cwd, stdout=log, stderr=subprocess.STDOUT)
+        try:
+            deadline = time.monotonic() + timeout
+            while time.monotonic() < deadline and proc.poll() is None:
+                time.sleep(0.2)
+                if ready():
+                    break
+            assert proc.poll() is None, open(log_path, "rb").read().decode(errors="replace")[-2000:]
+            proc.send_signal(signal.SIGKILL)
+            proc.wait()
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -22,7 +21,7 @@ from harness.flying.executor import FlightSetup, LocalExecutor
 from harness.model import Status
 from harness.campaigns.space import InputSpace
 from harness.campaigns.store import Store
-from tests.support import sitl_processes
+from tests.support import sigkill_when, sitl_processes
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = load_scenario(REPO / "scenarios" / "paper.yaml")
@@ -70,28 +69,18 @@ def test_killed_search_resumes_without_repeating_or_losing_an_evaluation(tmp_pat
     args = CPSDIFF + ["search", "--scenario", str(REPO / "scenarios" / "paper.yaml"), "--algorithm", "ar",
                       "--param", "k=5", "--iterations", str(n), "--seed", "3", "--db", str(db), "--workers", "2",
                       "--instance-base", str(BASE)]
-    log = open(tmp_path / "first.log", "wb")
-    proc = subprocess.Popen(args, cwd=tmp_path, stdout=log, stderr=subprocess.STDOUT)
-    try:
-        deadline = time.monotonic() + 90
-        count = 0
-        while time.monotonic() < deadline and proc.poll() is None:
-            time.sleep(0.2)
-            if db.exists():
-                with Store(db) as st:
-                    c = st.find_campaign("paper-ar-seed3")
-                    count = st.count(c.id) if c else 0
-                if count >= 2:           # the first batch is stored, the second is in the air
-                    break
-        assert proc.poll() is None, (tmp_path / "first.log").read_text()[-2000:]
-        assert 2 <= count < n
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        log.close()
+    count = 0
+
+    def first_batch_stored() -> bool:        # the first batch is stored, the second is in the air
+        nonlocal count
+        if db.exists():
+            with Store(db) as st:
+                c = st.find_campaign("paper-ar-seed3")
+                count = st.count(c.id) if c else 0
+        return count >= 2
+
+    sigkill_when(args, tmp_path, tmp_path / "first.log", first_batch_stored, timeout=90)
+    assert 2 <= count < n
     assert wait_no_sitl() == [], "autopilot processes outlived the killed campaign"
     out = subprocess.run(args + ["--resume", "--json"], cwd=tmp_path, capture_output=True, timeout=120)
     assert out.returncode == 0, out.stderr.decode()[-2000:]

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import sqlite3
 import subprocess
 import sys
@@ -37,7 +36,7 @@ from harness.campaigns.check import Settings, Side, judge, noise_floor, plan, re
 from harness.campaigns.store import Store
 from harness.codec import input_to_dict
 from harness.model import Evaluation, Input, Mission, MissionItem, RunResult, Status
-from tests.support import ENABLE_HINT, real_autopilot, sitl_processes
+from tests.support import ENABLE_HINT, real_autopilot, sigkill_when, sitl_processes
 
 REPO = Path(__file__).resolve().parents[1]
 CPSDIFF = [sys.executable, "-m", "harness.cli"]
@@ -262,29 +261,19 @@ def test_a_check_killed_mid_flight_resumes_without_losing_or_repeating_a_flight(
     db = tmp_path / "kill.db"
     args = [*CPSDIFF, "check", "--suite", str(suite), "--db", str(db), "--workers", "1", "--instance-base", BASE,
             "--baseline", "builtin:px4", "--candidate", SLOW]
-    log = open(tmp_path / "first.log", "wb")
-    proc = subprocess.Popen(args, cwd=REPO, stdout=log, stderr=subprocess.STDOUT)
-    try:
-        deadline, stored = time.monotonic() + 120, []
-        while time.monotonic() < deadline and proc.poll() is None:
-            time.sleep(0.2)
-            if db.exists():
-                try:
-                    con = sqlite3.connect(db)
-                    stored = con.execute("SELECT entry, role, repeat, created FROM check_flights").fetchall()
-                    con.close()
-                except sqlite3.Error:
-                    continue
-                if len(stored) >= 2:               # two stored, the third in the air
-                    break
-        assert proc.poll() is None, (tmp_path / "first.log").read_text()[-2000:]
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        log.close()
+
+    def two_stored() -> bool:                      # two stored, the third in the air
+        if not db.exists():
+            return False
+        try:
+            con = sqlite3.connect(db)
+            stored = con.execute("SELECT entry, role, repeat, created FROM check_flights").fetchall()
+            con.close()
+        except sqlite3.Error:
+            return False
+        return len(stored) >= 2
+
+    sigkill_when(args, REPO, tmp_path / "first.log", two_stored, timeout=120)
     assert _no_sitl() == [], "autopilot processes outlived the killed check"
     con = sqlite3.connect(db)
     before = con.execute("SELECT id, entry, role, repeat, created FROM check_flights ORDER BY id").fetchall()

@@ -9,7 +9,6 @@ parametrised tests of tests/test_search.py (same seed, failures, foreign inputs,
 from __future__ import annotations
 
 import json
-import signal
 import subprocess
 import sys
 import time
@@ -25,7 +24,7 @@ from harness.campaigns.space import InputSpace
 from harness.campaigns.store import Store
 from harness.config import load_scenario
 from harness.model import Evaluation, Input, RunResult, Status
-from tests.support import sitl_processes
+from tests.support import sigkill_when, sitl_processes
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = load_scenario(REPO / "scenarios" / "paper.yaml")
@@ -129,27 +128,17 @@ def test_a_killed_surrogate_campaign_resumes_to_the_same_proposals(tmp_path):
                       "--param", "init=2", "--param", "pool=300", "--param", "local=30", "--iterations", str(n),
                       "--seed", "4", "--db", str(db), "--workers", "2", "--no-confirm", "--instance-base", str(BASE),
                       "--instances-per-worker", "10"]
-    log = open(tmp_path / "first.log", "wb")
-    proc = subprocess.Popen(args, cwd=tmp_path, stdout=log, stderr=subprocess.STDOUT)
     count = 0
-    try:
-        deadline = time.monotonic() + 240
-        while time.monotonic() < deadline and proc.poll() is None:
-            time.sleep(0.2)
-            if db.exists():
-                with Store(db) as st:
-                    c = st.find_campaign("paper-surrogate-seed4")
-                    count = st.count(c.id) if c else 0
-                if count >= 4:
-                    break
-        assert proc.poll() is None, (tmp_path / "first.log").read_text()[-2000:]
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        log.close()
+
+    def four_stored() -> bool:
+        nonlocal count
+        if db.exists():
+            with Store(db) as st:
+                c = st.find_campaign("paper-surrogate-seed4")
+                count = st.count(c.id) if c else 0
+        return count >= 4
+
+    sigkill_when(args, tmp_path, tmp_path / "first.log", four_stored, timeout=240)
     deadline = time.monotonic() + 20
     while sitl_processes(instances=range(BASE, BASE + 20)) and time.monotonic() < deadline:
         time.sleep(0.2)
