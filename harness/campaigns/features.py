@@ -12,7 +12,8 @@ generated (the path of harness/campaigns/space.py path_points, from the ground a
 * `land_alt_m`: the altitude the vehicle lands from (the one before the first LAND), metres;
 * `max_alt_m`, `mean_alt_m`: of the path's airborne points, metres above home.
 
-Used by the tidy evaluations table (harness/analysis/frames.py) and by the `surrogate` search.
+Used by the tidy evaluations table (harness/analysis/frames.py). The `surrogate` search computes its
+per-leg features from gene vectors in batches (harness/campaigns/search/legs.py), not from these.
 """
 from __future__ import annotations
 
@@ -44,9 +45,6 @@ class MissionFeatures:
         """The features by name (the order of NAMES)."""
         return asdict(self)
 
-    def vector(self) -> np.ndarray:
-        """The features as floats, in the order of NAMES."""
-        return np.array([float(getattr(self, n)) for n in NAMES], dtype=float)
 
 
 NAMES: tuple[str, ...] = tuple(f.name for f in fields(MissionFeatures))
