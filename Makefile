@@ -12,11 +12,18 @@ setup: $(STAMP)
 # the C modules setup.py builds (and the header they share): a change to one rebuilds them
 NATIVE := $(wildcard aircraft/*.c aircraft/links/*.c sitl/*.c sitl/*/*.c) aircraft/native.h
 
+# Dependencies from PyPI through uv (itself from PyPI: it downloads in parallel, a fresh set-up in
+# about a minute instead of three or four); pip does the same when uv cannot be had or fails (an index
+# only pip is configured for). MAVProxy without its GUI dependencies (docs/clients.md).
+PIP_DEPS  := -e '.[dev,ray]'
+MAVPROXY  := 'MAVProxy>=1.8.75,<1.9'
 $(STAMP): pyproject.toml setup.py $(NATIVE)
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev,ray]'
-	$(PY) -m pip install --quiet --no-deps 'MAVProxy>=1.8.75,<1.9'
+	if $(PY) -m pip install --quiet 'uv>=0.4,<1' && $(PY) -m uv pip install --quiet --python $(PY) $(PIP_DEPS) \
+	    && $(PY) -m uv pip install --quiet --python $(PY) --no-deps $(MAVPROXY); then :; else \
+	  echo "setup: uv did not install the dependencies; pip does (slower)"; \
+	  $(PY) -m pip install --quiet $(PIP_DEPS) && $(PY) -m pip install --quiet --no-deps $(MAVPROXY); fi
 	touch $(STAMP)
 
 test: $(STAMP)
