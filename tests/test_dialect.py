@@ -16,7 +16,7 @@ from harness.families.arducopter import ARDUPILOT
 from harness.families.px4 import PX4
 from harness.model import Command, MissionItem
 from harness.station.gcs import items_from_download, mission_messages
-from tests.support import REPO
+from tests.support import ENABLE_HINT, REPO, real_autopilot
 
 SMOKE = load_scenario(os.path.join(REPO, "scenarios", "smoke.yaml"))
 HOME = SMOKE.home
@@ -62,23 +62,59 @@ def test_a_land_given_as_here_reads_back_at_the_position_before_it():
     assert ARDUPILOT.held_mission(here) == ARDUPILOT.held_mission(IN_PLACE)
 
 
-def test_the_builtin_arducopter_holds_a_land_in_place_as_here(tmp_path):
+# Holds a search proposes: a CMA-ES campaign (paper.yaml, seed 8) asked for a LOITER_TIME of
+# 4.9999999941438595 s, which the wire's float32 carries as 5.0 and ArduPilot keeps as 5 (a
+# read-back check that truncated the double expected 4 and stored the evaluation as `error`).
+HOLDS = (MissionItem(Command.TAKEOFF, HOME.lat_deg, HOME.lon_deg, 10.0),
+         MissionItem(Command.LOITER_TIME, WP[0], WP[1], 10.0, param1=4.9999999941438595),
+         MissionItem(Command.WAYPOINT, HOME.lat_deg, WP[1], 10.0, param1=2.9999),
+         MissionItem(Command.WAYPOINT, WP[0], HOME.lon_deg, 10.0, param1=0.99999999999),
+         MissionItem(Command.LAND, WP[0], HOME.lon_deg, 0.0))
+
+
+def test_ardupilot_keeps_whole_seconds_of_the_float32_the_wire_carries():
+    held = [it.param1 for it in ARDUPILOT.held_mission(HOLDS)[1:4]]
+    assert held == [5.0, 2.0, 1.0]
+    assert [it.param1 for it in PX4.held_mission(HOLDS)[1:4]] == pytest.approx([5.0, 2.9999, 1.0], abs=1e-6)
+
+
+def _read_back(spec: str, instance: int, items, log_dir) -> tuple[list, tuple[MissionItem, ...]]:
+    """Upload `items` to the autopilot of `spec`, then its raw download and the verified held mission."""
     from harness.flying.launch import launch, parse_spec
     from harness.station.gcs import GroundStation
     from harness.station.link import Link
 
     link = Link()
-    launched = launch(parse_spec("builtin:arducopter"), 30, link.address[1], 0, HOME, None, str(tmp_path / "log"))
+    launched = launch(parse_spec(spec), instance, link.address[1], 0, HOME, None, str(log_dir))
     try:
         g = GroundStation(link, clock=launched.clock, events=launched.events)
         g.connect(60.0)
         g.request_streams()
         g.wait_ready()
-        g.upload(IN_PLACE, HOME)
-        raw = g.download()
-        assert (raw[-1].command, raw[-1].x, raw[-1].y) == (int(Command.LAND), 0, 0)
-        held = g.verify(IN_PLACE, HOME)
-        assert held == ARDUPILOT.held_mission(IN_PLACE)
+        g.upload(items, HOME)
+        return g.download(), g.verify(items, HOME)
     finally:
         launched.stop()
         link.close()
+
+
+def test_the_builtin_arducopter_holds_a_land_in_place_as_here(tmp_path):
+    raw, held = _read_back("builtin:arducopter", 30, IN_PLACE, tmp_path / "log")
+    assert (raw[-1].command, raw[-1].x, raw[-1].y) == (int(Command.LAND), 0, 0)
+    assert held == ARDUPILOT.held_mission(IN_PLACE)
+
+
+ARDUCOPTER = real_autopilot("arducopter")
+
+
+@pytest.mark.parametrize("spec", ["builtin:arducopter",
+                                  pytest.param(f"arducopter:{ARDUCOPTER}", id="real-arducopter", marks=pytest.mark.skipif(
+                                      not ARDUCOPTER, reason=ENABLE_HINT))])
+def test_holds_just_under_a_second_read_back_as_the_autopilot_keeps_them(tmp_path, spec):
+    """verify() accepts what ArduCopter stores of holds a hair under whole seconds (whole seconds of their float32)."""
+    raw, held = _read_back(spec, 31, HOLDS, tmp_path / "log")
+    assert [m.param1 for m in raw[2:5]] == [5.0, 2.0, 1.0]      # seq 0 is home
+
+    def modelled(items):        # what Dialect.held models (real ArduCopter also fills LOITER_TIME's param3, LAND's param4)
+        return [(int(i.command), i.lat_deg, i.lon_deg, i.alt_m, i.param1) for i in items]
+    assert modelled(held) == modelled(ARDUPILOT.held_mission(HOLDS))

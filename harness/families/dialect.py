@@ -38,7 +38,8 @@ class Dialect:
 
         Checked against the real builds (../shared/autopilots): ArduCopter keeps the altitude as
         integer centimetres, truncated from float32(z) * 100 in float32 (read back as cm * 0.01f), and the hold / loiter time
-        (param1 of WAYPOINT, LOITER_TIME) as whole seconds in a uint16, truncated; PX4 keeps float32.
+        (param1 of WAYPOINT, LOITER_TIME) as whole seconds in a uint16, truncated from the wire's
+        float32; PX4 keeps float32.
         Only the fields that change the flight are modelled (command, position, altitude, hold).
         """
         lat = round(item.lat_deg * 1e7) / 1e7
@@ -50,7 +51,8 @@ class Dialect:
             # read back as cm * 0.01f (float32), as ArduCopter reports it
             alt = float(np.float32(np.float32(math.trunc(float(cm))) * np.float32(0.01))) if math.isfinite(cm) else item.alt_m
             if item.command in (Command.WAYPOINT, Command.LOITER_TIME) and math.isfinite(p1):
-                p1 = float(min(65535, max(0, math.trunc(p1))))
+                # the wire's float32 first: a hold of 4.99999999 s is sent as 5.0f and kept as 5
+                p1 = float(min(65535, max(0, math.trunc(float(np.float32(p1))))))
         else:
             alt = float(alt32)
             p1 = float(np.float32(p1))
