@@ -82,7 +82,7 @@ fidelity: $(STAMP)
 # Re-running a target continues its campaigns (--resume); delete results/ to start afresh.
 # REAL=1 runs them on real ArduCopter against real PX4 (scenarios/paper-real.yaml, results/real/).
 # ITER=30 for one campaign (minutes here); make compare is a study of publishable size unless given:
-# ITER=100 SEEDS=10, every algorithm (about 6 hours on this 2-core machine, docs/search.md; CI runs
+# ITER=100 SEEDS=10, every algorithm (about 3 hours on this 2-core machine, docs/search.md; CI runs
 # it as ITER=2 SEEDS=1). WORKERS= paired runs in parallel.
 # REAL=1: the same campaigns on the real autopilots, ArduCopter (AC) against PX4 (PX4): the
 # shared builds next to this repository unless given (make ar REAL=1 AC=PATH PX4=PATH).

@@ -35,14 +35,22 @@ def save_figure(fig, path: Path, dpi: int) -> Path:
 
 
 def fig_best_so_far(groups: dict[str, list[CampaignData]], cols: dict[str, str], path: Path, dpi: int) -> Path:
-    """Fig. 12: mean best-so-far Diff (%) vs iteration per algorithm, band = its 95 % t interval over the campaigns."""
+    """Fig. 12: mean best-so-far Diff (%) vs iteration per algorithm, band = its 95 % t interval over the campaigns
+    (drawn while at least half of them reached the iteration)."""
     from harness.analysis.comparison import band
 
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7.0, 4.2))
-    longest = max([1] + [len(c.evals) for cs in groups.values() for c in cs])
+    curves = {}
     for label, cs in groups.items():
         mean, lo, hi, count = band([c.best_so_far() for c in cs])
+        # drawn while at least half of the group's campaigns are in the mean: one campaign extended
+        # past the others (random's seed 1 to 180) would otherwise draw a "mean" of one
+        keep = int(np.count_nonzero(count >= max(1, (len(cs) + 1) // 2)))
+        curves[label] = (mean[:keep], lo[:keep], hi[:keep])
+    longest = max([1] + [len(m) for m, _, _ in curves.values()])
+    for label, cs in groups.items():
+        mean, lo, hi = curves[label]
         if len(mean) == 0:
             continue
         x = np.arange(1, len(mean) + 1)
@@ -76,7 +84,8 @@ def fig_best_so_far(groups: dict[str, list[CampaignData]], cols: dict[str, str],
 
         handles.append(Line2D([], [], marker="*", ms=11, color="white", mec="black", mew=0.6, ls="none"))
         labels.append("paper, at 100")
-    ax.legend(handles, labels, loc="lower right", frameon=False)
+    # beside the axes: inside, six algorithms' labels cover the curves they name
+    ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     return save_figure(fig, path, dpi)
 
 
