@@ -6,6 +6,7 @@ import random
 import select
 import socket
 import threading
+import time
 
 
 class LossyRelay:
@@ -96,6 +97,27 @@ def sitl_processes(under: str | None = None, instances: range | None = None) -> 
     return pids
 
 
+
+def sitl_gone(timeout: float = 20.0, **scope) -> list[int]:
+    """Wait up to `timeout` s for the built-in SITL processes of `scope` (sitl_processes' `under` /
+    `instances`) to end, and return those still alive: [] once a run's processes have all gone."""
+    deadline = time.monotonic() + timeout
+    while sitl_processes(**scope) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    return sitl_processes(**scope)
+
+
+def stored_count(db: os.PathLike, campaign: str) -> int:
+    """Evaluations stored for the campaign named `campaign` in `db` (0 while neither exists yet): a
+    resume test's "killed once k are stored" condition and the count it expects replayed."""
+    from harness.campaigns.store import Store
+
+    if not os.path.exists(db):
+        return 0
+    with Store(db) as st:
+        c = st.find_campaign(campaign)
+        return st.count(c.id) if c else 0
+
 # ---------------------------------------------------------------------- the real autopilots
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 ENABLE_HINT = ("set CPSDIFF_ARDUCOPTER=/path/to/arducopter and CPSDIFF_PX4=/path/to/px4_sitl_default "
@@ -137,7 +159,6 @@ def sigkill_when(args: list[str], cwd: str | os.PathLike, log_path: os.PathLike,
     never said yes within `timeout` s; the process is gone when this returns, whatever happens."""
     import signal
     import subprocess
-    import time
 
     with open(log_path, "wb") as log:
         proc = subprocess.Popen(args, cwd=cwd, stdout=log, stderr=subprocess.STDOUT)

@@ -8,10 +8,8 @@ the campaign an uninterrupted one would have been, and no autopilot process is l
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 from harness.campaigns import search
@@ -21,7 +19,7 @@ from harness.flying.executor import FlightSetup, LocalExecutor
 from harness.model import Status
 from harness.campaigns.space import InputSpace
 from harness.campaigns.store import Store
-from tests.support import sigkill_when, sitl_processes
+from tests.support import sigkill_when, sitl_gone, stored_count
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = load_scenario(REPO / "scenarios" / "paper.yaml")
@@ -29,16 +27,9 @@ CPSDIFF = [sys.executable, "-m", "harness.cli"]
 BASE = 320          # SITL instance numbers of these tests (other suites use the default 0..39)
 
 
-def our_sitl_processes() -> list[int]:
-    """PIDs of built-in SITL processes with an instance number of these tests."""
-    return sitl_processes(instances=range(BASE, BASE + 80))
-
-
 def wait_no_sitl(timeout: float = 20.0) -> list[int]:
-    deadline = time.monotonic() + timeout
-    while our_sitl_processes() and time.monotonic() < deadline:
-        time.sleep(0.2)
-    return our_sitl_processes()
+    """Built-in SITL processes with an instance number of these tests still alive after `timeout` s."""
+    return sitl_gone(timeout, instances=range(BASE, BASE + 80))
 
 
 def test_every_algorithm_flies_a_tiny_campaign(tmp_path):
@@ -69,17 +60,9 @@ def test_killed_search_resumes_without_repeating_or_losing_an_evaluation(tmp_pat
     args = CPSDIFF + ["search", "--scenario", str(REPO / "scenarios" / "paper.yaml"), "--algorithm", "ar",
                       "--param", "k=5", "--iterations", str(n), "--seed", "3", "--db", str(db), "--workers", "2",
                       "--instance-base", str(BASE)]
-    count = 0
-
-    def first_batch_stored() -> bool:        # the first batch is stored, the second is in the air
-        nonlocal count
-        if db.exists():
-            with Store(db) as st:
-                c = st.find_campaign("paper-ar-seed3")
-                count = st.count(c.id) if c else 0
-        return count >= 2
-
-    sigkill_when(args, tmp_path, tmp_path / "first.log", first_batch_stored, timeout=90)
+    # killed once the first batch is stored, the second in the air
+    sigkill_when(args, tmp_path, tmp_path / "first.log", lambda: stored_count(db, "paper-ar-seed3") >= 2, timeout=90)
+    count = stored_count(db, "paper-ar-seed3")
     assert 2 <= count < n
     assert wait_no_sitl() == [], "autopilot processes outlived the killed campaign"
     out = subprocess.run(args + ["--resume", "--json"], cwd=tmp_path, capture_output=True, timeout=120)

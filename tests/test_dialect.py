@@ -19,6 +19,7 @@ from harness.station.gcs import items_from_download, mission_messages
 from tests.support import ENABLE_HINT, REPO, real_autopilot
 
 SMOKE = load_scenario(os.path.join(REPO, "scenarios", "smoke.yaml"))
+ARDUCOPTER = real_autopilot("arducopter")
 HOME = SMOKE.home
 WP = (40.4224695, -86.9322)
 IN_PLACE = (MissionItem(Command.TAKEOFF, HOME.lat_deg, HOME.lon_deg, 10.0),
@@ -103,8 +104,6 @@ def test_the_builtin_arducopter_holds_a_land_in_place_as_here(tmp_path):
     assert (raw[-1].command, raw[-1].x, raw[-1].y) == (int(Command.LAND), 0, 0)
     assert held == ARDUPILOT.held_mission(IN_PLACE)
 
-
-ARDUCOPTER = real_autopilot("arducopter")
 
 
 @pytest.mark.parametrize("spec", ["builtin:arducopter",

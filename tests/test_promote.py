@@ -31,7 +31,7 @@ from pathlib import Path
 import pytest
 
 from harness.campaigns.store import Store
-from tests.support import ENABLE_HINT, real_autopilot, real_processes, sitl_processes
+from tests.support import ENABLE_HINT, real_autopilot, real_processes, sitl_gone, sitl_processes
 
 REPO = Path(__file__).resolve().parents[1]
 CPSDIFF = [sys.executable, "-m", "harness.cli"]
@@ -138,10 +138,7 @@ def test_a_search_killed_during_promotion_resumes_only_what_is_missing(tmp_path)
         err.close()
     kept = _rows(db)
     assert 2 <= len(kept) < 6
-    deadline = time.monotonic() + 30
-    while sitl_processes(under=str(tmp_path)) and time.monotonic() < deadline:
-        time.sleep(0.5)
-    assert not sitl_processes(under=str(tmp_path))
+    assert not sitl_gone(30.0, under=str(tmp_path))
 
     r = _cli(*args, "--resume", "--json")
     assert r.returncode == 0, r.stderr[-3000:]

@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +23,7 @@ from harness.campaigns.space import InputSpace
 from harness.campaigns.store import Store
 from harness.config import load_scenario
 from harness.model import Evaluation, Input, RunResult, Status
-from tests.support import sigkill_when, sitl_processes
+from tests.support import sigkill_when, sitl_gone, stored_count
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = load_scenario(REPO / "scenarios" / "paper.yaml")
@@ -128,21 +127,10 @@ def test_a_killed_surrogate_campaign_resumes_to_the_same_proposals(tmp_path):
                       "--param", "init=2", "--param", "pool=300", "--param", "local=30", "--iterations", str(n),
                       "--seed", "4", "--db", str(db), "--workers", "2", "--no-confirm", "--instance-base", str(BASE),
                       "--instances-per-worker", "10"]
-    count = 0
-
-    def four_stored() -> bool:
-        nonlocal count
-        if db.exists():
-            with Store(db) as st:
-                c = st.find_campaign("paper-surrogate-seed4")
-                count = st.count(c.id) if c else 0
-        return count >= 4
-
-    sigkill_when(args, tmp_path, tmp_path / "first.log", four_stored, timeout=240)
-    deadline = time.monotonic() + 20
-    while sitl_processes(instances=range(BASE, BASE + 20)) and time.monotonic() < deadline:
-        time.sleep(0.2)
-    assert sitl_processes(instances=range(BASE, BASE + 20)) == []
+    sigkill_when(args, tmp_path, tmp_path / "first.log", lambda: stored_count(db, "paper-surrogate-seed4") >= 4,
+                 timeout=240)
+    count = stored_count(db, "paper-surrogate-seed4")
+    assert sitl_gone(20.0, instances=range(BASE, BASE + 20)) == []
     out = subprocess.run(args + ["--resume", "--json"], cwd=tmp_path, capture_output=True, timeout=300)
     assert out.returncode == 0, out.stderr.decode()[-2000:]
     summary = json.loads(out.stdout)

@@ -46,7 +46,6 @@ class MissionFeatures:
         return asdict(self)
 
 
-
 NAMES: tuple[str, ...] = tuple(f.name for f in fields(MissionFeatures))
 
 
